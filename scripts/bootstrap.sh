@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Create or update .venv/ at the repo root with everything the project needs.
+# Idempotent: re-running only installs what changed. Sourced by scripts/main.sh and
+# scripts/test.sh, so a fresh clone needs nothing else.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+# System libraries for headless MuJoCo rendering (EGL on Mesa) and video encoding.
+need_apt=()
+for lib in libEGL.so.1 libEGL_mesa.so.0; do
+    ldconfig -p 2>/dev/null | grep -q "$lib" || need_apt=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2)
+done
+if [ ${#need_apt[@]} -gt 0 ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "[bootstrap] installing system packages: ${need_apt[*]}" >&2
+        (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}") >&2 \
+            || echo "[bootstrap] WARNING: could not install ${need_apt[*]}; rendering will be unavailable" >&2
+    else
+        echo "[bootstrap] WARNING: missing ${need_apt[*]} (need root to install); rendering will be unavailable" >&2
+    fi
+fi
+
+py="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+    echo "[bootstrap] creating .venv with $($py --version)" >&2
+    "$py" -m venv .venv
+fi
+stamp=.venv/.aaubot-installed
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ constraints.txt -nt "$stamp" ]; then
+    echo "[bootstrap] installing the project and its dependencies into .venv" >&2
+    .venv/bin/python -m pip install -q --upgrade pip >&2
+    .venv/bin/python -m pip install -q -c constraints.txt -e ".[dev]" >&2
+    touch "$stamp"
+fi
+export MUJOCO_GL="${MUJOCO_GL:-egl}"
+export PATH="$root/.venv/bin:$PATH"

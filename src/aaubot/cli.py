@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import json
 import sys
 from collections.abc import Callable
@@ -25,11 +26,24 @@ GROUPS = {
     "identify": "parameter identification",
     "bench": "performance benchmarks",
 }
-# Modules that contribute commands; one per area.  A missing module is an error.
-COMMAND_MODULES = [
-    "aaubot.robot.commands",
-]
-# Top-level commands that are not groups (e.g. `aaubot walk`) register themselves too.
+
+def command_modules() -> list[str]:
+    """Every ``aaubot.<area>.commands`` module; each contributes its subcommands.
+
+    Discovered, not listed, so that adding an area never edits this file.  Top-level
+    commands that are not groups (e.g. ``aaubot walk``) register into ``groups[""]``."""
+    import pkgutil
+
+    import aaubot
+
+    names = []
+    for info in pkgutil.iter_modules(aaubot.__path__):
+        if info.ispkg:
+            spec = importlib.util.find_spec(f"aaubot.{info.name}.commands")
+            if spec is not None:
+                names.append(f"aaubot.{info.name}.commands")
+    return sorted(names)
+
 
 
 def print_json(obj: object) -> None:
@@ -66,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, help_text in GROUPS.items():
         p = top.add_parser(name, help=help_text, description=help_text)
         groups[name] = p.add_subparsers(dest="subcommand", metavar="SUBCOMMAND", required=True)
-    for module in COMMAND_MODULES:
+    for module in command_modules():
         importlib.import_module(module).register(groups)
     return parser
 

@@ -62,19 +62,19 @@
       </geometry>
     </collision>
   </link>
-  <link name="right_toe">
+  <link name="right_toe_link">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0" />
       <mass value="0.01" />
       <inertia ixx="0.000139" iyy="0.000426" izz="0.000312" ixy="0" ixz="0" iyz="0" />
     </inertial>
-    <visual name="right_toe_toe">
+    <visual name="right_toe_link_toe">
       <origin xyz="0.03 0 0.005" rpy="0 0 0" />
       <geometry>
         <box size="0.06 0.111 0.01" />
       </geometry>
     </visual>
-    <collision name="right_toe_toe">
+    <collision name="right_toe_link_toe">
       <origin xyz="0.03 0 0.005" rpy="0 0 0" />
       <geometry>
         <box size="0.06 0.111 0.01" />
@@ -135,19 +135,19 @@
       </geometry>
     </collision>
   </link>
-  <link name="left_toe">
+  <link name="left_toe_link">
     <inertial>
       <origin xyz="0 -0 0" rpy="0 0 0" />
       <mass value="0.01" />
       <inertia ixx="0.000139" iyy="0.000426" izz="0.000312" ixy="0" ixz="0" iyz="0" />
     </inertial>
-    <visual name="left_toe_toe">
+    <visual name="left_toe_link_toe">
       <origin xyz="0.03 0 0.005" rpy="0 0 0" />
       <geometry>
         <box size="0.06 0.111 0.01" />
       </geometry>
     </visual>
-    <collision name="left_toe_toe">
+    <collision name="left_toe_link_toe">
       <origin xyz="0.03 0 0.005" rpy="0 0 0" />
       <geometry>
         <box size="0.06 0.111 0.01" />
@@ -239,7 +239,7 @@
   </joint>
   <joint name="right_toe" type="revolute">
     <parent link="right_foot" />
-    <child link="right_toe" />
+    <child link="right_toe_link" />
     <origin xyz="0.113 -0 -0.122" rpy="0 0 0" />
     <axis xyz="0 1 0" />
     <limit lower="-1.57079632679" upper="0" effort="0" velocity="100" />
@@ -295,7 +295,7 @@
   </joint>
   <joint name="left_toe" type="revolute">
     <parent link="left_foot" />
-    <child link="left_toe" />
+    <child link="left_toe_link" />
     <origin xyz="0.113 0 -0.122" rpy="0 0 0" />
     <axis xyz="0 1 0" />
     <limit lower="-1.57079632679" upper="0" effort="0" velocity="100" />

@@ -52,11 +52,11 @@
                   <geom name="right_foot_sole" class="contact" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" />
                   <geom name="right_foot_sole_vis" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" material="foot" />
                   <site name="right_fts" pos="0 0 -0.06" size="0.02" rgba="1 0.3 0.1 1" group="4" />
-                  <body name="right_toe" pos="0.113 -0 -0.122">
+                  <body name="right_toe_link" pos="0.113 -0 -0.122">
                     <joint name="right_toe" type="hinge" axis="0 1 0" range="-1.57079632679 0" limited="true" stiffness="50" damping="1" springref="0" />
                     <inertial pos="0 0 0" mass="0.01" diaginertia="0.000139 0.000426 0.000312" />
-                    <geom name="right_toe_toe" class="contact" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" />
-                    <geom name="right_toe_toe_vis" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" material="foot" />
+                    <geom name="right_toe_link_toe" class="contact" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" />
+                    <geom name="right_toe_link_toe_vis" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" material="foot" />
                   </body>
                 </body>
               </body>
@@ -89,11 +89,11 @@
                   <geom name="left_foot_sole" class="contact" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" />
                   <geom name="left_foot_sole_vis" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" material="foot" />
                   <site name="left_fts" pos="0 0 -0.06" size="0.02" rgba="1 0.3 0.1 1" group="4" />
-                  <body name="left_toe" pos="0.113 0 -0.122">
+                  <body name="left_toe_link" pos="0.113 0 -0.122">
                     <joint name="left_toe" type="hinge" axis="0 1 0" range="-1.57079632679 0" limited="true" stiffness="50" damping="1" springref="0" />
                     <inertial pos="0 -0 0" mass="0.01" diaginertia="0.000139 0.000426 0.000312" />
-                    <geom name="left_toe_toe" class="contact" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" />
-                    <geom name="left_toe_toe_vis" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" material="foot" />
+                    <geom name="left_toe_link_toe" class="contact" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" />
+                    <geom name="left_toe_link_toe_vis" type="box" pos="0.03 0 0.005" size="0.03 0.0555 0.005" material="foot" />
                   </body>
                 </body>
               </body>

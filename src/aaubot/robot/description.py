@@ -453,12 +453,12 @@ def _links() -> tuple[LinkSpec, ...]:
         ("right_shin", "right_thigh", Joint.RIGHT_KNEE_PITCH, _neg(A5), SHIN, com_shin_r),
         ("right_ankle_cross", "right_shin", Joint.RIGHT_ANKLE_PITCH, _neg(A4), ANKLE_CROSS, zero),
         ("right_foot", "right_ankle_cross", Joint.RIGHT_ANKLE_ROLL, zero, FOOT, com_foot_r),
-        ("right_toe", "right_foot", Joint.RIGHT_TOE, _neg(A2), TOE, zero),
+        ("right_toe_link", "right_foot", Joint.RIGHT_TOE, _neg(A2), TOE, zero),
     ]
     left_names = {"right_hip_yaw_link": "left_hip_yaw_link",
                   "right_hip_roll_link": "left_hip_roll_link", "right_thigh": "left_thigh",
                   "right_shin": "left_shin", "right_ankle_cross": "left_ankle_cross",
-                  "right_foot": "left_foot", "right_toe": "left_toe", "pelvis": "pelvis"}
+                  "right_foot": "left_foot", "right_toe_link": "left_toe_link", "pelvis": "pelvis"}
     left_joint = {Joint.RIGHT_HIP_YAW: Joint.LEFT_HIP_YAW, Joint.RIGHT_HIP_ROLL: Joint.LEFT_HIP_ROLL,
                   Joint.RIGHT_HIP_PITCH: Joint.LEFT_HIP_PITCH,
                   Joint.RIGHT_KNEE_PITCH: Joint.LEFT_KNEE_PITCH,

@@ -28,7 +28,7 @@ def _children(desc: RobotDescription, parent: str) -> list[LinkSpec]:
 def zero_pose_pelvis_height_m(desc: RobotDescription) -> float:
     """Height of the pelvis frame above the sole plane in the zero pose (legs straight)."""
     z = 0.0
-    name = "right_toe"
+    name = "right_toe_link"
     while name != "pelvis":
         link = desc.link(name)
         z += link.joint_origin_m[2]
@@ -103,7 +103,7 @@ def to_mjcf(desc: RobotDescription, timestep_s: float = 0.001) -> str:
             ET.SubElement(body, "geom", name="torso_box", type="box", size="0.09 0.2 0.2",
                           pos="-0.019 0 0.30")
             ET.SubElement(body, "geom", name="head", type="sphere", size="0.1", pos="0 0 0.62")
-        kind = "sole" if link.name.endswith("_foot") else "toe" if link.name.endswith("_toe") \
+        kind = "sole" if link.name.endswith("_foot") else "toe" if link.name.endswith("_toe_link") \
             else None
         if kind:
             centre, half = boxes[kind]

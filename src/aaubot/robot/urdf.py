@@ -45,7 +45,7 @@ def to_urdf(desc: RobotDescription) -> str:
         ixx, iyy, izz = link.inertial.inertia_kg_m2
         ET.SubElement(ine, "inertia", ixx=f"{ixx:.12g}", iyy=f"{iyy:.12g}", izz=f"{izz:.12g}",
                       ixy="0", ixz="0", iyz="0")
-        kind = "sole" if link.name.endswith("_foot") else "toe" if link.name.endswith("_toe") \
+        kind = "sole" if link.name.endswith("_foot") else "toe" if link.name.endswith("_toe_link") \
             else None
         if kind:
             centre, half = boxes[kind]

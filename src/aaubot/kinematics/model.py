@@ -181,3 +181,17 @@ def default_model() -> RobotModel:
 
 __all__ = ["SUPPORT_SIDES", "Joint", "LinkState", "RobotModel", "default_model",
            "sole_frame_name"]
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    """A link (BODY) frame if there is one of that name, else any frame of that name."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return int(model.getFrameId(name, pin.FrameType.BODY))
+    return int(model.getFrameId(name))
+
+
+def world_poses(robot: RobotModel, q: np.ndarray, frames: tuple[str, ...] = (
+        "pelvis", "right_sole", "left_sole", "torso")) -> dict[str, pin.SE3]:
+    """World poses of named frames (links or the sole frames) for a Pinocchio configuration."""
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    return {n: robot.data.oMf[_frame_id(robot.model, n)].copy() for n in frames}

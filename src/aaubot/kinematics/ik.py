@@ -1,0 +1,258 @@
+"""Closed-form inverse kinematics (seed 5.7), batched over N poses.
+
+Legs (Pieper-style, seed eq. 5.39-5.56, re-derived for the mechanism of Table C.4)
+---------------------------------------------------------------------------------
+Each leg, pelvis downward, is hip yaw (z) -> hip roll (x) -> hip pitch (y) -> knee (y) ->
+ankle pitch (y) -> ankle roll (x).  Roll and pitch meet at the hip centre H, which sits
+d = (0.003, 0, -0.064) m from the yaw joint Y (-a_7, Table 5.4) -- the 3 mm offset breaks
+the textbook three-intersecting-axes condition, so the seed's recipe is replaced by:
+
+1. Yaw psi.  After yaw and roll all pitch axes are parallel to n = R_z(psi) R_x(phi) e_y,
+   and both the leg vector A - H and the foot x axis x_f are normal to n.  The hip roll
+   axis u = R_z(psi) e_x is normal to n as well, hence det[x_f, A - H, u] = 0.  With
+   A - H = r - dx u - dz e_z (r = A - Y) the dx term drops out:
+   u . (x_f x (r - dz e_z)) = 0   ->   psi = atan2(-w_x, w_y),  w = x_f x (r - dz e_z),
+   on the branch |psi| < 90 deg.
+2. Hip roll phi_h from the leg vector in the yaw frame, l' = R_z(psi)^T (A - H):
+   phi_h = atan(l'_y / -l'_z), the branch |phi_h| <= 90 deg.
+3. Knee (seed eq. 5.45-5.48 with the typo fixed: c_4 is the unknown, not a factor):
+   cos(theta_k) = (|A - H|^2 - L_t^2 - L_s^2) / (2 L_t L_s), knee-forward branch
+   theta_k >= 0 (physical angle).
+4. Hip pitch from the leg vector in the rolled frame (eq. 5.50 done with atan2).
+5. Ankle pitch and roll from M = R_y(-(theta_h + theta_k)) R_x(-phi_h) R_z(-psi) R_foot
+   = R_y(theta_a) R_x(phi_a) (the analogue of eq. 5.53-5.56).
+
+Angles above are *physical* (child relative to parent, axes +x/+y/+z); the seed angle is
+``model_axis_sign * physical`` (right-leg joints 2..7 negated, see the description module).
+
+Torso (waist 15-17): R_pelvis_torso = R_z(theta_15) R_y(theta_17) R_x(theta_16), solved as
+Euler angles.  Arms 18-19 and toes 1, 14 are single joints and pass through.
+
+Errors: an unreachable leg or a result outside Table 5.3 raises
+:class:`~aaubot.errors.UnreachableError` / :class:`~aaubot.errors.JointLimitError` naming
+the joint; in batch mode (``check=False``) :class:`IKResult` flags each pose instead.
+Nothing is clipped silently; no NaN is returned for a flagged pose's valid joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from aaubot.errors import JointLimitError, UnreachableError
+from aaubot.kinematics.rotations import rot_x, rot_y, rot_z, wrap_angle
+from aaubot.robot.description import RobotDescription, default_description
+from aaubot.robot.joints import LEFT_LEG, N_JOINTS, RIGHT_LEG, Joint
+
+REACH_TOLERANCE = 1e-12
+"""Relative slack on |cos(theta_k)| <= 1 before a target counts as out of reach (rounding)."""
+LIMIT_TOLERANCE_RAD = 1e-9
+"""Slack on Table 5.3 limits for results that sit on a limit up to rounding."""
+
+
+class IKStatus(IntEnum):
+    OK = 0
+    TOO_FAR = 1  # foot beyond the stretched leg
+    TOO_CLOSE = 2  # foot closer to the hip than the folded leg allows
+    SINGULAR = 3  # foot x axis parallel to the leg: yaw undetermined
+    JOINT_LIMIT = 4  # a solution exists but violates Table 5.3
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Batched result: seed angles (N, 19), status per pose, first violated joint (0 = none)."""
+
+    q_rad: np.ndarray
+    status: np.ndarray
+    violated_joint: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == IKStatus.OK
+
+    def describe(self, i: int, desc: RobotDescription | None = None) -> str:
+        st = IKStatus(int(self.status[i]))
+        if st is IKStatus.JOINT_LIMIT:
+            j = (desc or default_description()).joint(int(self.violated_joint[i]))
+            v = self.q_rad[i, j.joint.index]
+            return str(JointLimitError(j.number, j.name, float(v), j.lower_rad, j.upper_rad))
+        return st.name.lower().replace("_", " ")
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """What the closed form needs of one leg, in the pelvis frame (zero pose)."""
+
+    hip_yaw_m: np.ndarray  # Y
+    hip_offset_m: np.ndarray  # d = H - Y in the yaw frame
+    thigh_m: float  # L_t = |a_5|
+    shin_m: float  # L_s = |a_4|
+    sole_in_foot_m: np.ndarray  # toe joint (sole frame origin) in the foot (ankle) frame
+    joints: tuple[Joint, ...]  # yaw, roll, pitch, knee, ankle pitch, ankle roll
+    signs: np.ndarray  # model_axis_sign of those joints
+
+    @classmethod
+    def of(cls, desc: RobotDescription, side: str) -> LegGeometry:
+        yaw_link = desc.link(f"{side}_hip_yaw_link")
+        roll_link = desc.link(f"{side}_hip_roll_link")
+        shin = desc.link(f"{side}_shin")
+        ankle = desc.link(f"{side}_ankle_cross")
+        leg = RIGHT_LEG if side == "right" else LEFT_LEG
+        by_kind = {j.joint_name.split("_", 1)[1]: j for j in leg}  # e.g. 'hip_yaw' -> Joint
+        order = tuple(by_kind[k] for k in ("hip_yaw", "hip_roll", "hip_pitch", "knee_pitch",
+                                            "ankle_pitch", "ankle_roll"))
+        for link in (shin, ankle):
+            if not np.allclose(link.joint_origin_m[:2], 0.0):
+                raise ValueError(f"closed-form leg IK needs straight links; {link.name}'s joint "
+                                 "origin has an x/y offset")
+        return cls(
+            hip_yaw_m=np.array(yaw_link.joint_origin_m),
+            hip_offset_m=np.array(roll_link.joint_origin_m),
+            thigh_m=float(np.linalg.norm(shin.joint_origin_m)),
+            shin_m=float(np.linalg.norm(ankle.joint_origin_m)),
+            sole_in_foot_m=np.array(desc.foot.toe_joint_m),
+            joints=order,
+            signs=np.array([desc.joint(j).model_axis_sign for j in order], dtype=float),
+        )
+
+
+def _bmT(R: np.ndarray) -> np.ndarray:
+    return np.swapaxes(R, -1, -2)
+
+
+def _bmv(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("...ij,...j->...i", R, v)
+
+
+def leg_ik_physical(geo: LegGeometry, foot_position_m: np.ndarray, foot_rotation: np.ndarray):
+    """Physical leg angles (N, 6) [yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll]
+    and a status (N,) for the ankle (foot-frame origin) pose in the pelvis frame."""
+    A = np.atleast_2d(np.asarray(foot_position_m, dtype=float))
+    Rf = np.asarray(foot_rotation, dtype=float).reshape(-1, 3, 3)
+    n = max(len(A), len(Rf))
+    A = np.broadcast_to(A, (n, 3))
+    Rf = np.broadcast_to(Rf, (n, 3, 3))
+    dx, _, dz = geo.hip_offset_m
+    status = np.zeros(n, dtype=np.int8)
+    # 1. yaw
+    x_f = Rf[:, :, 0]
+    r = A - geo.hip_yaw_m
+    w = np.cross(x_f, r - np.array([0.0, 0.0, dz]))
+    wy_sign = np.where(w[:, 1] < 0, -1.0, 1.0)
+    psi = np.arctan2(-w[:, 0] * wy_sign, w[:, 1] * wy_sign)
+    singular = np.hypot(w[:, 0], w[:, 1]) < 1e-9
+    status[singular] = IKStatus.SINGULAR
+    Rz = rot_z(psi)
+    H = geo.hip_yaw_m + _bmv(Rz, np.broadcast_to(geo.hip_offset_m, (n, 3)))
+    leg = A - H
+    # 2. hip roll
+    l1 = _bmv(_bmT(Rz), leg)
+    down = np.where(l1[:, 2] > 0, -1.0, 1.0)  # branch |phi_h| <= 90 deg, also for a raised foot
+    phi_h = np.arctan2(l1[:, 1] * down, -l1[:, 2] * down)
+    l2 = _bmv(_bmT(rot_x(phi_h)), l1)
+    # 3. knee
+    Lt, Ls = geo.thigh_m, geo.shin_m
+    dist2 = np.einsum("ij,ij->i", leg, leg)
+    c = (dist2 - Lt**2 - Ls**2) / (2 * Lt * Ls)
+    status[(c > 1 + REACH_TOLERANCE) & (status == 0)] = IKStatus.TOO_FAR
+    status[(c < -1 - REACH_TOLERANCE) & (status == 0)] = IKStatus.TOO_CLOSE
+    theta_k = np.arccos(np.clip(c, -1.0, 1.0))
+    # 4. hip pitch: R_y(theta_h) v = l2, v = thigh + R_y(theta_k) shin (both along -z)
+    vx, vz = -Ls * np.sin(theta_k), -Lt - Ls * np.cos(theta_k)
+    theta_h = wrap_angle(np.arctan2(l2[:, 0], l2[:, 2]) - np.arctan2(vx, vz))
+    # 5. ankle
+    M = rot_y(-(theta_h + theta_k)) @ rot_x(-phi_h) @ _bmT(Rz) @ Rf
+    theta_a = np.arctan2(-M[:, 2, 0], M[:, 0, 0])
+    phi_a = np.arctan2(-M[:, 1, 2], M[:, 1, 1])
+    angles = np.stack([psi, phi_h, theta_h, theta_k, theta_a, phi_a], axis=1)
+    return angles, status
+
+
+def waist_ik(torso_rotation_in_pelvis: np.ndarray) -> np.ndarray:
+    """(N, 3) seed angles [theta_15 yaw, theta_16 roll, theta_17 pitch] from
+    R_pelvis_torso = R_z(theta_15) R_y(theta_17) R_x(theta_16) (mechanism order, D3)."""
+    R = np.asarray(torso_rotation_in_pelvis, dtype=float).reshape(-1, 3, 3)
+    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    return np.stack([yaw, roll, pitch], axis=1)
+
+
+class InverseKinematics:
+    """Whole-body closed-form IK for one robot description."""
+
+    def __init__(self, desc: RobotDescription | None = None):
+        self.desc = desc or default_description()
+        self.legs = {side: LegGeometry.of(self.desc, side) for side in ("right", "left")}
+        self.lower = self.desc.lower_rad
+        self.upper = self.desc.upper_rad
+
+    def leg(self, side: str, pelvis_position_m, pelvis_rotation, sole_position_m, sole_rotation,
+            q_out: np.ndarray | None = None):
+        """Seed angles of one leg for world poses of the pelvis and of that foot's sole frame
+        (origin at the toe joint, axes of the foot).  Returns (q (N, 19), status (N,))."""
+        geo = self.legs[side]
+        Rp = np.asarray(pelvis_rotation, dtype=float).reshape(-1, 3, 3)
+        pp = np.atleast_2d(np.asarray(pelvis_position_m, dtype=float))
+        Rs = np.asarray(sole_rotation, dtype=float).reshape(-1, 3, 3)
+        ps = np.atleast_2d(np.asarray(sole_position_m, dtype=float))
+        # Foot (ankle) frame in the pelvis frame: T_pf = T_wp^-1 T_ws T_sf, T_sf = trans(-s).
+        R_pf = _bmT(Rp) @ Rs
+        ankle_world = ps - _bmv(Rs, np.broadcast_to(geo.sole_in_foot_m, ps.shape))
+        p_pf = _bmv(_bmT(Rp), ankle_world - pp)
+        angles, status = leg_ik_physical(geo, p_pf, R_pf)
+        n = len(angles)
+        q = np.zeros((n, N_JOINTS)) if q_out is None else q_out
+        for k, j in enumerate(geo.joints):
+            q[:, j.index] = geo.signs[k] * angles[:, k]
+        return q, status
+
+    def solve(self, pelvis_position_m, pelvis_rotation, right_sole_position_m,
+              right_sole_rotation, left_sole_position_m, left_sole_rotation,
+              torso_rotation=None, arms_rad=(0.0, 0.0), toes_rad=(0.0, 0.0),
+              check: bool = True) -> IKResult:
+        """All 19 seed angles from world poses (batched over a leading axis N).
+
+        ``torso_rotation`` is the torso's world orientation (default: the pelvis's);
+        ``arms_rad`` = (theta_18, theta_19); ``toes_rad`` = (theta_1, theta_14).
+        With ``check`` the first failing pose raises; otherwise it is flagged."""
+        Rp = np.asarray(pelvis_rotation, dtype=float).reshape(-1, 3, 3)
+        pp = np.atleast_2d(np.asarray(pelvis_position_m, dtype=float))
+        n = max(len(Rp), len(pp), len(np.atleast_2d(right_sole_position_m)),
+                len(np.atleast_2d(left_sole_position_m)))
+        q = np.zeros((n, N_JOINTS))
+        _, st_r = self.leg("right", pp, Rp, right_sole_position_m, right_sole_rotation, q)
+        _, st_l = self.leg("left", pp, Rp, left_sole_position_m, left_sole_rotation, q)
+        status = np.where(st_r != 0, st_r, st_l).astype(np.int8)
+        Rt = Rp if torso_rotation is None else np.asarray(torso_rotation, dtype=float)
+        waist = waist_ik(_bmT(Rp) @ Rt.reshape(-1, 3, 3))
+        q[:, Joint.WAIST_YAW.index] = waist[:, 0]
+        q[:, Joint.WAIST_ROLL.index] = waist[:, 1]
+        q[:, Joint.WAIST_PITCH.index] = waist[:, 2]
+        arms = np.broadcast_to(np.asarray(arms_rad, dtype=float), (n, 2))
+        q[:, Joint.RIGHT_SHOULDER_PITCH.index] = arms[:, 0]
+        q[:, Joint.LEFT_SHOULDER_PITCH.index] = arms[:, 1]
+        toes = np.broadcast_to(np.asarray(toes_rad, dtype=float), (n, 2))
+        q[:, Joint.RIGHT_TOE.index] = toes[:, 0]
+        q[:, Joint.LEFT_TOE.index] = toes[:, 1]
+        violated = np.zeros(n, dtype=np.int16)
+        below = q < self.lower - LIMIT_TOLERANCE_RAD
+        above = q > self.upper + LIMIT_TOLERANCE_RAD
+        bad = below | above
+        any_bad = bad.any(axis=1) & (status == 0)
+        violated[any_bad] = np.argmax(bad[any_bad], axis=1) + 1
+        status[any_bad] = IKStatus.JOINT_LIMIT
+        result = IKResult(q, status, violated)
+        if check and not result.ok.all():
+            i = int(np.flatnonzero(~result.ok)[0])
+            st = IKStatus(int(status[i]))
+            prefix = f"pose {i}: " if n > 1 else ""
+            if st is IKStatus.JOINT_LIMIT:
+                j = self.desc.joint(int(violated[i]))
+                raise JointLimitError(j.number, j.name, float(q[i, j.joint.index]),
+                                      j.lower_rad, j.upper_rad)
+            leg = "right leg" if st_r[i] != 0 else "left leg"
+            raise UnreachableError(f"{prefix}{leg} target", st.name.lower().replace("_", " "))
+        return result

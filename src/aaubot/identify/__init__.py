@@ -1,0 +1,1 @@
+"""Parameter identification (seed App. A.1)."""

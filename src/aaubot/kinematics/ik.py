@@ -42,7 +42,7 @@ from enum import IntEnum
 import numpy as np
 
 from aaubot.errors import JointLimitError, UnreachableError
-from aaubot.kinematics.rotations import rot_x, rot_y, rot_z, wrap_angle
+from aaubot.kinematics.rotations import wrap_angle
 from aaubot.robot.description import RobotDescription, default_description
 from aaubot.robot.joints import LEFT_LEG, N_JOINTS, RIGHT_LEG, Joint
 
@@ -128,44 +128,58 @@ def _bmv(R: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def leg_ik_physical(geo: LegGeometry, foot_position_m: np.ndarray, foot_rotation: np.ndarray):
     """Physical leg angles (N, 6) [yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll]
-    and a status (N,) for the ankle (foot-frame origin) pose in the pelvis frame."""
+    and a status (N,) for the ankle (foot-frame origin) pose in the pelvis frame.
+
+    Written component-wise on (N,) arrays: the batched form of the module's steps 1-5."""
     A = np.atleast_2d(np.asarray(foot_position_m, dtype=float))
     Rf = np.asarray(foot_rotation, dtype=float).reshape(-1, 3, 3)
     n = max(len(A), len(Rf))
     A = np.broadcast_to(A, (n, 3))
     Rf = np.broadcast_to(Rf, (n, 3, 3))
     dx, _, dz = geo.hip_offset_m
+    Y = geo.hip_yaw_m
     status = np.zeros(n, dtype=np.int8)
-    # 1. yaw
-    x_f = Rf[:, :, 0]
-    r = A - geo.hip_yaw_m
-    w = np.cross(x_f, r - np.array([0.0, 0.0, dz]))
-    wy_sign = np.where(w[:, 1] < 0, -1.0, 1.0)
-    psi = np.arctan2(-w[:, 0] * wy_sign, w[:, 1] * wy_sign)
-    singular = np.hypot(w[:, 0], w[:, 1]) < 1e-9
-    status[singular] = IKStatus.SINGULAR
-    Rz = rot_z(psi)
-    H = geo.hip_yaw_m + _bmv(Rz, np.broadcast_to(geo.hip_offset_m, (n, 3)))
-    leg = A - H
-    # 2. hip roll
-    l1 = _bmv(_bmT(Rz), leg)
-    down = np.where(l1[:, 2] > 0, -1.0, 1.0)  # branch |phi_h| <= 90 deg, also for a raised foot
-    phi_h = np.arctan2(l1[:, 1] * down, -l1[:, 2] * down)
-    l2 = _bmv(_bmT(rot_x(phi_h)), l1)
-    # 3. knee
+    # 1. yaw: w = x_f x (r - dz e_z), r = A - Y
+    xf0, xf1, xf2 = Rf[:, 0, 0], Rf[:, 1, 0], Rf[:, 2, 0]
+    r0, r1, r2 = A[:, 0] - Y[0], A[:, 1] - Y[1], A[:, 2] - Y[2] - dz
+    w0 = xf1 * r2 - xf2 * r1
+    w1 = xf2 * r0 - xf0 * r2
+    flip = np.where(w1 < 0, -1.0, 1.0)  # branch |psi| < 90 deg
+    psi = np.arctan2(-w0 * flip, w1 * flip)
+    status[np.hypot(w0, w1) < 1e-9] = IKStatus.SINGULAR
+    cp, sp = np.cos(psi), np.sin(psi)
+    # H = Y + R_z(psi) d;  leg = A - H;  l1 = R_z^T leg
+    g0 = A[:, 0] - Y[0] - cp * dx
+    g1 = A[:, 1] - Y[1] - sp * dx
+    g2 = A[:, 2] - Y[2] - dz
+    l1x, l1y, l1z = cp * g0 + sp * g1, -sp * g0 + cp * g1, g2
+    # 2. hip roll, branch |phi_h| <= 90 deg (also for a raised foot)
+    down = np.where(l1z > 0, -1.0, 1.0)
+    phi_h = np.arctan2(l1y * down, -l1z * down)
+    cr, sr = np.cos(phi_h), np.sin(phi_h)
+    l2x, l2z = l1x, -sr * l1y + cr * l1z  # R_x(phi_h)^T l1 (y component is zero)
+    # 3. knee (eq. 5.45-5.48, typo fixed)
     Lt, Ls = geo.thigh_m, geo.shin_m
-    dist2 = np.einsum("ij,ij->i", leg, leg)
-    c = (dist2 - Lt**2 - Ls**2) / (2 * Lt * Ls)
+    c = (g0 * g0 + g1 * g1 + g2 * g2 - Lt**2 - Ls**2) / (2 * Lt * Ls)
     status[(c > 1 + REACH_TOLERANCE) & (status == 0)] = IKStatus.TOO_FAR
     status[(c < -1 - REACH_TOLERANCE) & (status == 0)] = IKStatus.TOO_CLOSE
     theta_k = np.arccos(np.clip(c, -1.0, 1.0))
-    # 4. hip pitch: R_y(theta_h) v = l2, v = thigh + R_y(theta_k) shin (both along -z)
+    # 4. hip pitch: R_y(theta_h) v = l2 with v = thigh + R_y(theta_k) shin
     vx, vz = -Ls * np.sin(theta_k), -Lt - Ls * np.cos(theta_k)
-    theta_h = wrap_angle(np.arctan2(l2[:, 0], l2[:, 2]) - np.arctan2(vx, vz))
-    # 5. ankle
-    M = rot_y(-(theta_h + theta_k)) @ rot_x(-phi_h) @ _bmT(Rz) @ Rf
-    theta_a = np.arctan2(-M[:, 2, 0], M[:, 0, 0])
-    phi_a = np.arctan2(-M[:, 1, 2], M[:, 1, 1])
+    theta_h = wrap_angle(np.arctan2(l2x, l2z) - np.arctan2(vx, vz))
+    # 5. ankle: M = R_y(-b) R_x(-phi_h) G, G = R_z(psi)^T R_f, b = theta_h + theta_k
+    G0 = cp[:, None] * Rf[:, 0] + sp[:, None] * Rf[:, 1]
+    G1 = -sp[:, None] * Rf[:, 0] + cp[:, None] * Rf[:, 1]
+    G2 = Rf[:, 2]
+    X2_0 = -sr * G1[:, 0] + cr * G2[:, 0]
+    b = theta_h + theta_k
+    cb, sb = np.cos(b), np.sin(b)
+    m00 = cb * G0[:, 0] - sb * X2_0
+    m20 = sb * G0[:, 0] + cb * X2_0
+    m11 = cr * G1[:, 1] + sr * G2[:, 1]
+    m12 = cr * G1[:, 2] + sr * G2[:, 2]
+    theta_a = np.arctan2(-m20, m00)
+    phi_a = np.arctan2(-m12, m11)
     angles = np.stack([psi, phi_h, theta_h, theta_k, theta_a, phi_a], axis=1)
     return angles, status
 
@@ -199,9 +213,12 @@ class InverseKinematics:
         Rs = np.asarray(sole_rotation, dtype=float).reshape(-1, 3, 3)
         ps = np.atleast_2d(np.asarray(sole_position_m, dtype=float))
         # Foot (ankle) frame in the pelvis frame: T_pf = T_wp^-1 T_ws T_sf, T_sf = trans(-s).
-        R_pf = _bmT(Rp) @ Rs
-        ankle_world = ps - _bmv(Rs, np.broadcast_to(geo.sole_in_foot_m, ps.shape))
-        p_pf = _bmv(_bmT(Rp), ankle_world - pp)
+        n = max(len(Rp), len(pp), len(Rs), len(ps))
+        Rp, pp = np.broadcast_to(Rp, (n, 3, 3)), np.broadcast_to(pp, (n, 3))
+        Rs, ps = np.broadcast_to(Rs, (n, 3, 3)), np.broadcast_to(ps, (n, 3))
+        R_pf = np.matmul(_bmT(Rp), Rs)
+        ankle_world = ps - Rs @ geo.sole_in_foot_m
+        p_pf = np.einsum("nji,nj->ni", Rp, ankle_world - pp)
         angles, status = leg_ik_physical(geo, p_pf, R_pf)
         n = len(angles)
         q = np.zeros((n, N_JOINTS)) if q_out is None else q_out

@@ -436,7 +436,6 @@ def _links() -> tuple[LinkSpec, ...]:
     zero = (0.0, 0.0, 0.0)
     # Pelvis frame origin: midway between the hip yaw joints.
     hip_yaw_r = (0.0, -A8[1] / 2, 0.0)
-    hip_yaw_l = (0.0, A8[1] / 2, 0.0)
     links = [LinkSpec("pelvis", None, None, zero,
                       inertial(PELVIS, _add(hip_yaw_r, B8)))]
     # Right leg, pelvis downward.  Positions of the child joints in each link frame are the
@@ -458,8 +457,10 @@ def _links() -> tuple[LinkSpec, ...]:
     left_names = {"right_hip_yaw_link": "left_hip_yaw_link",
                   "right_hip_roll_link": "left_hip_roll_link", "right_thigh": "left_thigh",
                   "right_shin": "left_shin", "right_ankle_cross": "left_ankle_cross",
-                  "right_foot": "left_foot", "right_toe_link": "left_toe_link", "pelvis": "pelvis"}
-    left_joint = {Joint.RIGHT_HIP_YAW: Joint.LEFT_HIP_YAW, Joint.RIGHT_HIP_ROLL: Joint.LEFT_HIP_ROLL,
+                  "right_foot": "left_foot", "right_toe_link": "left_toe_link",
+                  "pelvis": "pelvis"}
+    left_joint = {Joint.RIGHT_HIP_YAW: Joint.LEFT_HIP_YAW,
+                  Joint.RIGHT_HIP_ROLL: Joint.LEFT_HIP_ROLL,
                   Joint.RIGHT_HIP_PITCH: Joint.LEFT_HIP_PITCH,
                   Joint.RIGHT_KNEE_PITCH: Joint.LEFT_KNEE_PITCH,
                   Joint.RIGHT_ANKLE_PITCH: Joint.LEFT_ANKLE_PITCH,

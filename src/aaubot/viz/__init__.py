@@ -1,1 +1,1 @@
-"""viz"""
+"""Plots, video and logs."""

@@ -1,0 +1,509 @@
+"""Emulation of one maxon EPOS 70/10 amplifier driving one motor, at the EPOS' 1 ms rate.
+
+Pure Python, independent of MuJoCo: the virtual robot (:mod:`aaubot.sim.robot`) and the
+platform's CANopen device emulator both wrap it.  The amplifier works on the *motor* side,
+as the real EPOS does: it sees only its own encoder (relative, referenced at power-up) and
+outputs a motor current; the caller turns the current into torque (``tau = K_T * I``,
+joint side ``K_T * I * G``, seed eq. 5.3, 5.4 and Fig. 5.4).
+
+Units (the EPOS' own units in brackets, with the conversions in this module):
+
+* position: motor angle in rad relative to the encoder reference  [quadcounts, qc]
+  ``qc = angle * counts_per_turn / (2 pi)``, ``counts_per_turn = 4 * 2048`` (seed 3.3)
+* velocity: motor rad/s  [rpm]  ``rpm = omega * 60 / (2 pi)``
+* acceleration: motor rad/s^2  [rpm/s]
+* current: A  [mA]
+
+Modes (EPOS firmware specification ch. 9, object 0x6060; :class:`AmplifierMode`):
+
+* ``CURRENT`` (-3): current setting value, clipped to the current limit (deviation D7).
+* ``VELOCITY`` (-2): velocity setting value into the velocity PI controller, no trajectory.
+* ``PROFILE_VELOCITY`` (3): target velocity through the velocity ramp (acc./dec.), then PI.
+* ``POSITION`` (-1): position setting value straight into the position PID (no trajectory,
+  no feed-forward).
+* ``PROFILE_POSITION`` (1): target position through the trapezoidal trajectory generator
+  (max. velocity, acceleration, deceleration; seed 7.3.1, firmware 9.2.1) into the position
+  PID with velocity and acceleration feed-forward (seed Table 7.1, eq. 7.18).
+* ``DISABLED``: power stage off, zero current.
+
+The position PID (seed Fig. 7.11, Table 7.1), sampled at ``T_s = 1 ms``, in the table's
+units (e in qc, i in mA)::
+
+    i_k = K_P/(k_SP k_s) e_k + K_I/(k_SI k_s) sum_j e_j + K_D/(k_SD k_s) (e_k - e_{k-1})
+          + 1e-3 K_w omega_d + 1e-3 K_a alpha_d
+
+with ``K_P = 100, K_I = 10, K_D = 200, k_SP = 4, k_SI = 32, k_SD = 1, k_s = 2`` and
+``K_w = 1600 uA/(rad/s)``, ``K_a = 1000 uA/(rad/s^2)`` on the demand velocity and
+acceleration of the trajectory generator.  This reads the gains with the units Table 7.1
+gives them; the seed's continuous conversions eq. 7.21-7.23 divide by k_SP twice and count
+1/(512*4) rev per qc, and are not used (deviation V1).
+
+A following error above ``max_following_error_qc`` (object 0x6065, default 2000 qc, the
+seed's "2000 ticks") in a position mode puts the amplifier into fault: zero current until
+:meth:`Amplifier.fault_reset`.  Like the motor itself, the amplifier cannot drive the
+motor faster than its maximal speed (object 0x6410-04; Table 5.2 link velocity times the
+gear ratio): the current in the direction of motion fades to zero between 100 % and 110 %
+of that speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from aaubot.robot.description import MotorSpec
+from aaubot.robotio.interface import AmplifierMode
+
+TWO_PI = 2.0 * math.pi
+ENCODER_PULSES_PER_TURN = 2048
+"""Motor encoder pulses per turn (seed 3.3: "each encoder gives 2048 pulses at each turn")."""
+QUADRATURE = 4
+"""Quadrature decoding: 4 counts (qc) per pulse (firmware spec 'Position units')."""
+COUNTS_PER_TURN = ENCODER_PULSES_PER_TURN * QUADRATURE
+EPOS_SAMPLE_TIME_S = 1e-3
+"""Position loop sample time T_s (seed eq. 7.21-7.23)."""
+RAD_S_PER_RPM = TWO_PI / 60.0
+
+
+def rad_to_qc(angle_rad: float) -> float:
+    """Motor angle (rad) -> quadcounts (not rounded)."""
+    return angle_rad * COUNTS_PER_TURN / TWO_PI
+
+
+def qc_to_rad(qc: float) -> float:
+    """Quadcounts -> motor angle (rad)."""
+    return qc * TWO_PI / COUNTS_PER_TURN
+
+
+def rad_s_to_rpm(omega_rad_s: float) -> float:
+    return omega_rad_s / RAD_S_PER_RPM
+
+
+def rpm_to_rad_s(rpm: float) -> float:
+    return rpm * RAD_S_PER_RPM
+
+
+@dataclass(frozen=True)
+class PositionGains:
+    """EPOS position regulator parameters in the seed's units (Table 7.1, defaults marked
+    there as the amplifier's defaults).  Object 0x60FB sub 1..5."""
+
+    p_gain: float = 100.0  # K_P  [mA / (k_SP k_s qc)]
+    i_gain: float = 10.0  # K_I  [mA / (k_SI k_s T_s qc)]
+    d_gain: float = 200.0  # K_D  [mA T_s / (k_SD k_s qc)]
+    velocity_ff_ua_per_rad_s: float = 1600.0  # K_w  [uA / (rad/s)]
+    acceleration_ff_ua_per_rad_s2: float = 1000.0  # K_a  [uA / (rad/s^2)]
+    p_scaling: float = 4.0  # k_SP
+    i_scaling: float = 32.0  # k_SI
+    d_scaling: float = 1.0  # k_SD
+    encoder_scaling: float = 2.0  # k_s
+
+    def __post_init__(self) -> None:
+        for name in ("p_gain", "i_gain", "d_gain", "velocity_ff_ua_per_rad_s",
+                     "acceleration_ff_ua_per_rad_s2"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"PositionGains.{name} must be >= 0")
+        for name in ("p_scaling", "i_scaling", "d_scaling", "encoder_scaling"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"PositionGains.{name} must be > 0")
+
+    @property
+    def kp_ma_per_qc(self) -> float:
+        """Proportional current per quadcount of error: K_P / (k_SP k_s)."""
+        return self.p_gain / (self.p_scaling * self.encoder_scaling)
+
+    @property
+    def ki_ma_per_qc_sample(self) -> float:
+        """Integral current per quadcount and 1 ms sample: K_I / (k_SI k_s)."""
+        return self.i_gain / (self.i_scaling * self.encoder_scaling)
+
+    @property
+    def kd_ma_per_qc(self) -> float:
+        """Derivative current per quadcount of error change in one 1 ms sample."""
+        return self.d_gain / (self.d_scaling * self.encoder_scaling)
+
+
+@dataclass(frozen=True)
+class VelocityGains:
+    """Velocity PI controller (object 0x60F9).  The seed gives no values and the firmware
+    says "depend on hardware": these SI values are documented guesses (deviation V2),
+    motor side: ``i = kp (w_d - w) + ki * integral(w_d - w) dt``."""
+
+    kp_a_per_rad_s: float = 0.02
+    ki_a_per_rad: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (self.kp_a_per_rad_s >= 0 and self.ki_a_per_rad >= 0):
+            raise ValueError("VelocityGains must be >= 0")
+
+
+@dataclass(frozen=True)
+class ProfileParams:
+    """Trajectory generator parameters, motor side (objects 0x6081, 0x6083, 0x6084).
+
+    Defaults are the EPOS 70/10 device description's: profile velocity 1000 rpm,
+    acceleration and deceleration 10000 rpm/s (``maxon-70_10.eds``).  Linear ramp
+    (trapezoidal profile, 0x6086 = 0); the sin^2 ramp is not emulated."""
+
+    velocity_rad_s: float = 1000.0 * RAD_S_PER_RPM
+    acceleration_rad_s2: float = 10000.0 * RAD_S_PER_RPM
+    deceleration_rad_s2: float = 10000.0 * RAD_S_PER_RPM
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_rad_s", "acceleration_rad_s2", "deceleration_rad_s2"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"ProfileParams.{name} must be finite and > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class AmplifierConfig:
+    """Everything configurable in one amplifier besides the motor itself."""
+
+    position_gains: PositionGains = PositionGains()
+    velocity_gains: VelocityGains = VelocityGains()
+    profile: ProfileParams = ProfileParams()
+    max_following_error_qc: float = 2000.0  # object 0x6065 default (seed: "2000 ticks")
+    current_limit_a: float | None = None  # None: the motor's max_current_a (D7)
+    speed_limit_band: float = 0.10  # current fades to 0 between 1.0 and 1.1 x max speed
+
+    def __post_init__(self) -> None:
+        if not self.max_following_error_qc > 0:
+            raise ValueError("max_following_error_qc must be > 0")
+        if self.current_limit_a is not None and not self.current_limit_a > 0:
+            raise ValueError("current_limit_a must be > 0")
+        if not self.speed_limit_band > 0:
+            raise ValueError("speed_limit_band must be > 0")
+
+
+class TrapezoidalProfile:
+    """Online trapezoidal trajectory generator (firmware spec 9.2.1, Fig. 9).
+
+    Each sample the demand velocity moves towards the braking curve
+    ``v* = sign(d) min(v_max, sqrt(2 a_dec |d|))`` (d = target - demand position), its
+    change limited by ``a_acc dt`` when speeding up and ``a_dec dt`` when slowing down; the
+    position integrates the velocity with the trapezoidal rule.  A new target takes effect
+    at once from the present demand position and velocity ("change set immediately").
+    """
+
+    __slots__ = ("position", "velocity", "acceleration", "target")
+
+    def __init__(self, position: float = 0.0, velocity: float = 0.0):
+        self.reset(position, velocity)
+
+    def reset(self, position: float, velocity: float = 0.0) -> None:
+        self.position = float(position)
+        self.velocity = float(velocity)
+        self.acceleration = 0.0
+        self.target = float(position)
+
+    @property
+    def done(self) -> bool:
+        return self.position == self.target and self.velocity == 0.0
+
+    def update(self, dt: float, vmax: float, acc: float, dec: float) -> None:
+        p, v = self.position, self.velocity
+        d = self.target - p
+        if d == 0.0 and v == 0.0:
+            self.acceleration = 0.0
+            return
+        v_star = math.copysign(min(vmax, math.sqrt(2.0 * dec * abs(d))), d)
+        dv = v_star - v
+        # Speeding up (|v| grows in the direction of v, or starting from rest) uses the
+        # acceleration limit, everything else the deceleration limit.
+        speeding_up = (v == 0.0) or (v > 0.0) == (dv > 0.0)
+        lim = (acc if speeding_up else dec) * dt
+        dv = max(-lim, min(lim, dv))
+        v_new = v + dv
+        p_new = p + 0.5 * (v + v_new) * dt
+        # Arrival: the step reaches or passes the target with a speed that one more
+        # deceleration step removes.
+        if (self.target - p_new) * d <= 0.0 and abs(v_new) <= dec * dt * 1.000001 + 1e-12:
+            p_new, v_new = self.target, 0.0
+        elif (self.target - p_new) * d <= 0.0 and abs(d) < abs(v) * dt:
+            p_new, v_new = self.target, 0.0
+        self.acceleration = (v_new - v) / dt
+        self.position, self.velocity = p_new, v_new
+
+
+class VelocityRamp:
+    """Profile velocity trajectory: linear ramp to the target velocity (firmware 9.8.1)."""
+
+    __slots__ = ("velocity", "acceleration", "target")
+
+    def __init__(self, velocity: float = 0.0):
+        self.velocity = float(velocity)
+        self.acceleration = 0.0
+        self.target = float(velocity)
+
+    def update(self, dt: float, acc: float, dec: float) -> None:
+        v = self.velocity
+        dv = self.target - v
+        speeding_up = (v == 0.0) or ((v > 0.0) == (dv > 0.0) and abs(self.target) > abs(v))
+        lim = (acc if speeding_up else dec) * dt
+        dv = max(-lim, min(lim, dv))
+        self.velocity = v + dv
+        self.acceleration = dv / dt
+
+
+class Amplifier:
+    """One EPOS amplifier with its motor: set a mode and a set-point, call :meth:`update`
+    every 1 ms with the motor's angle and velocity, get the motor current.
+
+    ``motor``: the motor class (seed Table 5.1); ``gear_ratio``: the joint's gear ratio
+    (Table 5.2), used only to express joint-side helpers and the speed limit;
+    ``max_speed_rad_s``: maximal motor speed (Table 5.2 link velocity x G), ``None`` for
+    none.  The encoder reference (zero) is the motor angle passed to the first
+    :meth:`update` after construction or :meth:`reference_encoder`.
+    """
+
+    def __init__(self, motor: MotorSpec, gear_ratio: float = 1.0,
+                 config: AmplifierConfig | None = None, max_speed_rad_s: float | None = None,
+                 name: str = "amplifier"):
+        if not gear_ratio > 0:
+            raise ValueError(f"{name}: gear ratio must be > 0")
+        self.motor = motor
+        self.gear_ratio = float(gear_ratio)
+        self.config = config or AmplifierConfig()
+        self.max_speed_rad_s = None if max_speed_rad_s is None else float(max_speed_rad_s)
+        self.name = name
+        self.current_limit_a = self.config.current_limit_a or motor.max_current_a
+        self.profile = self.config.profile
+        self._mode = AmplifierMode.DISABLED
+        self._pos_traj = TrapezoidalProfile()
+        self._vel_ramp = VelocityRamp()
+        self._position_setting_qc = 0.0
+        self._velocity_setting_rad_s = 0.0
+        self._current_setting_a = 0.0
+        self._encoder_zero_rad: float | None = None
+        self._needs_init = True
+        self._int_qc = 0.0
+        self._prev_error_qc = 0.0
+        self._vel_int_rad = 0.0
+        self.position_actual_qc = 0
+        self.velocity_actual_rad_s = 0.0
+        self.current_demand_a = 0.0
+        self.following_error_qc = 0.0
+        self.fault = False
+        self.fault_reason = ""
+
+    # --- configuration and set-points -----------------------------------------------
+    @property
+    def mode(self) -> AmplifierMode:
+        return self._mode
+
+    def set_mode(self, mode: AmplifierMode | int) -> None:
+        """Change the mode of operation (0x6060).  The new mode starts from the present
+        actual position and velocity (demand = actual, integrators cleared)."""
+        mode = AmplifierMode(int(mode))
+        if mode != self._mode:
+            self._mode = mode
+            self._needs_init = True
+
+    def set_profile(self, profile: ProfileParams) -> None:
+        """Profile velocity/acceleration/deceleration, motor side; the velocity is capped
+        at the motor's maximal speed (max. profile velocity 0x607F)."""
+        if self.max_speed_rad_s is not None and profile.velocity_rad_s > self.max_speed_rad_s:
+            profile = replace(profile, velocity_rad_s=self.max_speed_rad_s)
+        self.profile = profile
+
+    def set_position_target(self, motor_angle_rad: float) -> None:
+        """Target (PROFILE_POSITION) or setting value (POSITION), motor rad from the
+        encoder reference."""
+        self.set_position_target_qc(rad_to_qc(motor_angle_rad))
+
+    def set_position_target_qc(self, qc: float) -> None:
+        """Target position 0x607A / position mode setting value 0x2062, in qc."""
+        if not math.isfinite(qc):
+            raise ValueError(f"{self.name}: position target must be finite")
+        self._position_setting_qc = float(round(qc))
+        self._pos_traj.target = self._position_setting_qc
+
+    def set_velocity_target(self, motor_velocity_rad_s: float) -> None:
+        """Target velocity 0x60FF / velocity mode setting value 0x206B (motor rad/s)."""
+        if not math.isfinite(motor_velocity_rad_s):
+            raise ValueError(f"{self.name}: velocity target must be finite")
+        self._velocity_setting_rad_s = float(motor_velocity_rad_s)
+        self._vel_ramp.target = float(motor_velocity_rad_s)
+
+    def set_current_target(self, current_a: float) -> None:
+        """Current mode setting value 0x2030 (A)."""
+        if not math.isfinite(current_a):
+            raise ValueError(f"{self.name}: current target must be finite")
+        self._current_setting_a = float(current_a)
+
+    def reference_encoder(self) -> None:
+        """Zero the relative encoder at the next :meth:`update` (power-up / homing)."""
+        self._encoder_zero_rad = None
+
+    def fault_reset(self) -> None:
+        """Controlword fault reset (0x80): clear the fault; the mode restarts from actual."""
+        self.fault = False
+        self.fault_reason = ""
+        self._needs_init = True
+
+    # --- readings (what the EPOS reports) -------------------------------------------
+    @property
+    def position_actual_rad(self) -> float:
+        """Encoder position (quantised), motor rad from the reference."""
+        return qc_to_rad(self.position_actual_qc)
+
+    @property
+    def position_demand_qc(self) -> float:
+        return self._pos_traj.position
+
+    @property
+    def velocity_demand_rad_s(self) -> float:
+        if self._mode in (AmplifierMode.PROFILE_VELOCITY, AmplifierMode.VELOCITY):
+            return self._vel_ramp.velocity if self._mode is AmplifierMode.PROFILE_VELOCITY \
+                else self._velocity_setting_rad_s
+        return qc_to_rad(self._pos_traj.velocity)
+
+    @property
+    def target_reached(self) -> bool:
+        """Statusword bit 10 in the profile modes (trajectory finished)."""
+        if self._mode is AmplifierMode.PROFILE_POSITION:
+            return self._pos_traj.done
+        if self._mode is AmplifierMode.PROFILE_VELOCITY:
+            return self._vel_ramp.velocity == self._vel_ramp.target
+        return True
+
+    def joint_torque_nm(self, current_a: float | None = None) -> float:
+        """Joint-side torque of this motor: K_T I G (seed eq. 5.3 through the gear)."""
+        i = self.current_demand_a if current_a is None else current_a
+        return self.motor.torque_constant_nm_per_a * i * self.gear_ratio
+
+    # --- the 1 ms cycle -------------------------------------------------------------
+    def update(self, dt: float, motor_angle_rad: float, motor_velocity_rad_s: float) -> float:
+        """Run one amplifier cycle of length ``dt`` (s; 1 ms on the EPOS) with the motor's
+        angle (rad, any fixed zero: the encoder is relative) and velocity (rad/s).
+        Returns the motor current (A) to apply during the next ``dt``."""
+        if not dt > 0:
+            raise ValueError(f"{self.name}: dt must be > 0")
+        if self._encoder_zero_rad is None:
+            self._encoder_zero_rad = float(motor_angle_rad)
+        pos_qc = math.floor(rad_to_qc(motor_angle_rad - self._encoder_zero_rad) + 0.5)
+        self.position_actual_qc = int(pos_qc)
+        self.velocity_actual_rad_s = float(motor_velocity_rad_s)
+        mode = self._mode
+        if self._needs_init:
+            self._init_mode(pos_qc, motor_velocity_rad_s)
+        if mode is AmplifierMode.DISABLED or self.fault:
+            i = 0.0
+        elif mode is AmplifierMode.CURRENT:
+            i = self._current_setting_a
+        elif mode in (AmplifierMode.VELOCITY, AmplifierMode.PROFILE_VELOCITY):
+            i = self._velocity_loop(dt, motor_velocity_rad_s)
+        else:
+            i = self._position_loop(dt, pos_qc)
+        i = self._limit(i, motor_velocity_rad_s)
+        self.current_demand_a = i
+        return i
+
+    def _init_mode(self, pos_qc: float, vel_rad_s: float) -> None:
+        self._needs_init = False
+        self._int_qc = 0.0
+        self._prev_error_qc = 0.0
+        self._vel_int_rad = 0.0
+        self.following_error_qc = 0.0
+        if self._mode is AmplifierMode.PROFILE_POSITION:
+            target = self._pos_traj.target
+            self._pos_traj.reset(pos_qc, 0.0)
+            self._pos_traj.target = target
+        elif self._mode is AmplifierMode.POSITION:
+            self._pos_traj.reset(self._position_setting_qc)
+        elif self._mode is AmplifierMode.PROFILE_VELOCITY:
+            target = self._vel_ramp.target
+            self._vel_ramp = VelocityRamp(vel_rad_s)
+            self._vel_ramp.target = target
+
+    def _position_loop(self, dt: float, pos_qc: float) -> float:
+        g = self.config.position_gains
+        samples = dt / EPOS_SAMPLE_TIME_S
+        if self._mode is AmplifierMode.PROFILE_POSITION:
+            p = self.profile
+            k = rad_to_qc(1.0)  # qc per motor rad
+            self._pos_traj.update(dt, p.velocity_rad_s * k, p.acceleration_rad_s2 * k,
+                                  p.deceleration_rad_s2 * k)
+            demand = self._pos_traj.position
+            vel_d = qc_to_rad(self._pos_traj.velocity)  # rad/s
+            acc_d = qc_to_rad(self._pos_traj.acceleration)  # rad/s^2
+        else:  # POSITION: setting value directly, no feed-forward
+            demand = self._position_setting_qc
+            self._pos_traj.reset(demand)
+            vel_d = acc_d = 0.0
+        e = float(round(demand)) - pos_qc  # qc; the EPOS demand is an integer count
+        self.following_error_qc = e
+        if abs(e) > self.config.max_following_error_qc:
+            self.fault = True
+            self.fault_reason = f"following error {e:.0f} qc (0x8611)"
+            return 0.0
+        i_int_new = self._int_qc + e * samples
+        d_e = (e - self._prev_error_qc) / samples
+        self._prev_error_qc = e
+        i_ma = (g.kp_ma_per_qc * e + g.ki_ma_per_qc_sample * i_int_new + g.kd_ma_per_qc * d_e
+                + 1e-3 * g.velocity_ff_ua_per_rad_s * vel_d
+                + 1e-3 * g.acceleration_ff_ua_per_rad_s2 * acc_d)  # mA
+        i = 1e-3 * i_ma  # A
+        # Anti-windup: integrate only while the output is not saturated (or unwinding).
+        if abs(i) < self.current_limit_a or (i_int_new * e) < 0 or \
+                abs(i_int_new) < abs(self._int_qc):
+            self._int_qc = i_int_new
+        return i
+
+    def _velocity_loop(self, dt: float, vel_rad_s: float) -> float:
+        g = self.config.velocity_gains
+        if self._mode is AmplifierMode.PROFILE_VELOCITY:
+            p = self.profile
+            self._vel_ramp.update(dt, p.acceleration_rad_s2, p.deceleration_rad_s2)
+            demand = self._vel_ramp.velocity
+        else:
+            demand = self._velocity_setting_rad_s
+        if self.max_speed_rad_s is not None:
+            demand = max(-self.max_speed_rad_s, min(self.max_speed_rad_s, demand))
+        e = demand - vel_rad_s
+        int_new = self._vel_int_rad + e * dt
+        i = g.kp_a_per_rad_s * e + g.ki_a_per_rad * int_new
+        if abs(i) < self.current_limit_a or int_new * e < 0:
+            self._vel_int_rad = int_new
+        return i
+
+    def _limit(self, i: float, vel_rad_s: float) -> float:
+        lim = self.current_limit_a
+        i = max(-lim, min(lim, i))
+        w_max = self.max_speed_rad_s
+        if w_max is not None and i * vel_rad_s > 0.0:
+            over = (abs(vel_rad_s) - w_max) / (self.config.speed_limit_band * w_max)
+            if over > 0.0:
+                i *= max(0.0, 1.0 - over)
+        return i
+
+
+@dataclass(frozen=True)
+class WebotsServo:
+    """Webots-style position control (seed eq. 7.17, 7.3.1): ``V_c = P (P_t - P_c)``, and the
+    physics engine applies the torque that reaches ``V_c`` in one step, at most
+    ``max_torque``.  Seed values: gain 10 1/s, 150 N m.  Joint side, SI.
+
+    The torque that brings the joint to ``V_c`` in one step ``h`` is, with the joint's
+    effective inertia ``m`` (mass-matrix diagonal incl. armature) and the bias torque
+    ``b`` (gravity, Coriolis, passive forces, generalised ``qfrc_bias - qfrc_passive``)::
+
+        tau = m (V_c - v) / h + b,  clipped to +-max_torque
+
+    (ODE solves all joints jointly; the diagonal is the approximation here, deviation V3)."""
+
+    gain_per_s: float = 10.0
+    max_torque_nm: float = 150.0
+
+    def torque_nm(self, target_rad: float, position_rad: float, velocity_rad_s: float,
+                  effective_inertia_kg_m2: float, bias_torque_nm: float, h_s: float) -> float:
+        v_c = self.gain_per_s * (target_rad - position_rad)
+        tau = effective_inertia_kg_m2 * (v_c - velocity_rad_s) / h_s + bias_torque_nm
+        return max(-self.max_torque_nm, min(self.max_torque_nm, tau))
+
+
+__all__ = ["COUNTS_PER_TURN", "ENCODER_PULSES_PER_TURN", "EPOS_SAMPLE_TIME_S", "Amplifier",
+           "AmplifierConfig", "AmplifierMode", "PositionGains", "ProfileParams",
+           "TrapezoidalProfile", "VelocityGains", "VelocityRamp", "WebotsServo", "qc_to_rad",
+           "rad_s_to_rpm", "rad_to_qc", "rpm_to_rad_s"]

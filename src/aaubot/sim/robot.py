@@ -1,0 +1,501 @@
+"""The virtual AAU-BOT1: MuJoCo physics + 23 emulated EPOS amplifiers + sensors, as a RobotIO.
+
+One control period (default 4 ms, the seed's 250 Hz) is ``n`` MuJoCo steps of 1 ms (the
+EPOS sample time): every 1 ms each amplifier reads its motor's angle and speed, computes
+its current (:mod:`aaubot.sim.amplifier`), and the joint gets ``sum K_T I G`` over its
+motors (two on the dual-motor joints, seed 5.3.5) as the MuJoCo actuator torque.  The
+rotor inertias, friction, toe springs, joint limits and torque limits are in the model
+(:mod:`aaubot.robot.mjcf`).  Sensors are sampled at the end of each control period
+(:mod:`aaubot.sim.sensors`).
+
+Deterministic: MuJoCo runs single-threaded; every random number comes from one PCG64
+stream seeded by :attr:`SimConfig.seed`, so the same seed and commands give the same run
+bit for bit.
+
+World frame: x forward, y left, z up, origin at the support toe joint on the floor (seed
+2.1; the initial pose is placed with :meth:`RobotModel.base_on_support`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import mujoco
+import numpy as np
+
+from aaubot.errors import AaubotError, ConfigError
+from aaubot.kinematics.model import RobotModel, default_model
+from aaubot.robot.description import MOTORS, RobotDescription, default_description
+from aaubot.robot.joints import DUAL_MOTOR, N_JOINTS, TOES, Joint
+from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS, MotorSlot
+from aaubot.robotio.interface import (
+    AmplifierMode,
+    CommandSet,
+    ImuSample,
+    RobotIO,
+    SensorSnapshot,
+    Wrench,
+)
+from aaubot.sim.amplifier import (
+    Amplifier,
+    AmplifierConfig,
+    ProfileParams,
+    WebotsServo,
+    qc_to_rad,
+    rad_s_to_rpm,
+    rpm_to_rad_s,
+)
+from aaubot.sim.model import ModelIndex, ModelVariant, load_model
+from aaubot.sim.sensors import (
+    NoiseSource,
+    SensorNoise,
+    encoder_counts,
+    potentiometer_angle,
+    potentiometer_code,
+    quat_mul,
+    small_rotation_quat,
+)
+
+POSITION_MODES = (int(AmplifierMode.POSITION), int(AmplifierMode.PROFILE_POSITION))
+
+
+class SimulationDiverged(AaubotError):
+    """MuJoCo reported an unstable integration (NaN/inf accelerations)."""
+
+
+class PositionServo(Enum):
+    """What executes the position modes: the emulated EPOS PID (the real robot) or the
+    seed's Webots P-on-velocity servo (eq. 7.17) for reproducing its strategy-B results."""
+
+    EPOS = "epos"
+    WEBOTS = "webots"
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Configuration of one virtual robot."""
+
+    control_period_s: float = 0.004  # seed: 250 Hz (DESIGN.md)
+    seed: int = 0
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
+    position_servo: PositionServo = PositionServo.EPOS
+    webots: WebotsServo = field(default_factory=WebotsServo)
+    variant: ModelVariant = field(default_factory=ModelVariant)
+    support: str = "left"  # initial pose: this sole at the world origin (seed: DSP uses SSP-L)
+
+    def __post_init__(self) -> None:
+        n = self.control_period_s / self.variant.timestep_s
+        if not (self.control_period_s > 0 and abs(n - round(n)) < 1e-9 and round(n) >= 1):
+            raise ConfigError(f"control period {self.control_period_s} s must be a whole "
+                              f"multiple of the {self.variant.timestep_s} s MuJoCo/EPOS step")
+        if self.support not in ("right", "left"):
+            raise ConfigError(f"support must be 'right' or 'left', not {self.support!r}")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_period_s / self.variant.timestep_s))
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """What only a simulator knows, for verification (SI, world frame)."""
+
+    time_s: float
+    base_position_m: np.ndarray  # (3,) pelvis frame origin
+    base_quat_wxyz: np.ndarray  # (4,)
+    base_linear_velocity_m_s: np.ndarray  # (3,) world frame
+    base_angular_velocity_rad_s: np.ndarray  # (3,) world frame
+    joint_position_rad: np.ndarray  # (19,) seed order and sign
+    joint_velocity_rad_s: np.ndarray  # (19,)
+    joint_acceleration_rad_s2: np.ndarray  # (19,)
+    joint_torque_nm: np.ndarray  # (19,) actuator torques applied (0 for the toes)
+    joint_axis_position_m: np.ndarray  # (19, 3) joint axis points (seed P_j)
+    com_m: np.ndarray  # (3,) whole-body CoM (seed eq. 2.1)
+    contact_force_right_n: np.ndarray  # (3,) floor force on the right foot (sole + toe)
+    contact_force_left_n: np.ndarray  # (3,)
+    cop_right_m: np.ndarray | None  # (3,) centre of pressure under the right foot
+    cop_left_m: np.ndarray | None
+    zmp_m: np.ndarray | None  # (3,) CoP of all floor contacts = ZMP on a flat floor
+
+    @property
+    def base_tilt_rad(self) -> float:
+        """Angle between the pelvis z axis and the world z axis."""
+        w, x, y, _z = self.base_quat_wxyz
+        zz = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]
+        return float(np.arccos(np.clip(zz, -1.0, 1.0)))
+
+
+def motor_joint_gear(slot: MotorSlot, desc: RobotDescription) -> float:
+    return float(desc.joint(slot.joint).gear_ratio)
+
+
+class VirtualRobot(RobotIO):
+    """The simulated AAU-BOT1 behind the robot-I/O interface.
+
+    ``q0_rad``: initial seed 19-vector (default zero pose); the base is placed so that
+    the ``config.support`` sole lies on the floor at the world origin (or, for a welded
+    variant, where the variant says)."""
+
+    def __init__(self, config: SimConfig | None = None, q0_rad: np.ndarray | None = None,
+                 desc: RobotDescription | None = None):
+        self.config = config or SimConfig()
+        self.desc = desc or default_description()
+        self.kin: RobotModel = default_model() if desc is None else RobotModel(self.desc)
+        self.model = load_model(self.config.variant, desc)
+        self.data = mujoco.MjData(self.model)
+        self.index = ModelIndex.build(self.model, self.desc)
+        self.control_period_s = self.config.control_period_s
+        self.dt = self.model.opt.timestep
+        self.lower_rad = self.desc.lower_rad
+        self.upper_rad = self.desc.upper_rad
+        self._gear = np.array([j.gear_ratio or 0.0 for j in self.desc.joints])
+        self._slots = MOTORS_BY_INDEX
+        self._motor_joint = np.array([s.joint.index for s in self._slots])
+        self._motor_gear = np.array([motor_joint_gear(s, self.desc) for s in self._slots])
+        self._kt = np.array([MOTORS[self.desc.joint(s.joint).motor].torque_constant_nm_per_a
+                             for s in self._slots])
+        self._n_motors_of_joint = np.array([j.n_motors for j in self.desc.joints])
+        self.reset(q0_rad)
+
+    # --- set-up ---------------------------------------------------------------------------
+    def _make_amplifiers(self) -> list[Amplifier]:
+        amps = []
+        for s in self._slots:
+            spec = self.desc.joint(s.joint)
+            amps.append(Amplifier(MOTORS[spec.motor], spec.gear_ratio, self.config.amplifier,
+                                  max_speed_rad_s=spec.max_velocity_rad_s * spec.gear_ratio,
+                                  name=s.name))
+        return amps
+
+    def reset(self, q0_rad: np.ndarray | None = None, seed: int | None = None) -> None:
+        """Reset the world (seed's revert): initial pose, amplifiers disabled, encoders
+        referenced, noise stream re-seeded (``seed`` overrides the configured one)."""
+        if seed is not None:
+            self.config = replace(self.config, seed=int(seed))
+        q0 = np.zeros(N_JOINTS) if q0_rad is None else np.asarray(q0_rad, dtype=float)
+        if q0.shape != (N_JOINTS,) or not np.all(np.isfinite(q0)):
+            raise ConfigError(f"initial pose must be {N_JOINTS} finite joint angles")
+        if self.config.variant.joint_limits:
+            bad = np.flatnonzero((q0 < self.lower_rad - 1e-9) | (q0 > self.upper_rad + 1e-9))
+            if bad.size:
+                j = Joint(int(bad[0]) + 1)
+                raise ConfigError(f"initial angle of joint {int(j)} ({j.joint_name}) = "
+                                  f"{np.degrees(q0[bad[0]]):.3f} deg is outside its Table 5.3 "
+                                  "limits")
+        self.q0_rad = q0.copy()
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.index.qpos] = q0
+        if self.index.base_qpos is not None:
+            base = self.kin.base_on_support(q0, self.config.support)
+            a = self.index.base_qpos
+            d.qpos[a:a + 3] = base.translation
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(base.rotation).ravel())
+            d.qpos[a + 3:a + 7] = quat
+        mujoco.mj_forward(m, d)
+        self._fresh = True
+        self.noise = NoiseSource(self.config.seed, self.config.noise)
+        self.amplifiers = self._make_amplifiers()
+        self._q_ref = q0.copy()  # encoder reference (ideal homing at start)
+        self._webots_target = np.full(N_JOINTS, np.nan)
+        self._command = CommandSet.disabled()
+        self._torque_joint = np.zeros(N_JOINTS)
+        self.sequence = 0
+        self.steps = 0
+        for amp in self.amplifiers:
+            amp.update(self.dt, 0.0, 0.0)  # reference the encoders at the start pose
+
+    # --- RobotIO --------------------------------------------------------------------------
+    def write(self, command: CommandSet) -> None:
+        """Hand the commands to the amplifiers (joint-side set-points, see CommandSet)."""
+        modes = np.asarray(command.mode).astype(int)
+        valid = {int(m) for m in AmplifierMode}
+        for k, mode in enumerate(modes):
+            if int(mode) not in valid:
+                raise ConfigError(f"motor {self._slots[k].name}: unknown amplifier mode "
+                                  f"{int(mode)}; valid: {sorted(valid)}")
+        webots = self.config.position_servo is PositionServo.WEBOTS
+        self._webots_target[:] = np.nan
+        for k, amp in enumerate(self.amplifiers):
+            j = self._motor_joint[k]
+            g = self._motor_gear[k]
+            mode = int(modes[k])
+            if webots and mode in POSITION_MODES:
+                self._webots_target[j] = command.position_rad[k]
+                amp.set_mode(AmplifierMode.DISABLED)
+                continue
+            amp.set_mode(mode)
+            if mode in POSITION_MODES:
+                amp.set_position_target(g * (command.position_rad[k] - self._q_ref[j]))
+            elif mode in (int(AmplifierMode.VELOCITY), int(AmplifierMode.PROFILE_VELOCITY)):
+                amp.set_velocity_target(g * command.velocity_rad_s[k])
+            elif mode == int(AmplifierMode.CURRENT):
+                amp.set_current_target(command.current_a[k])
+        self._command = command
+
+    def set_profile(self, joint: Joint | int | str, velocity_rad_s: float | None = None,
+                    acceleration_rad_s2: float | None = None,
+                    deceleration_rad_s2: float | None = None) -> None:
+        """Profile velocity / acceleration / deceleration of a joint's amplifiers, joint side
+        (seed Table 4.2 set_theta_vel / set_theta_acc; objects 0x6081/0x6083/0x6084)."""
+        j = Joint.parse(joint)
+        for k, amp in enumerate(self.amplifiers):
+            if self._slots[k].joint != j:
+                continue
+            g = self._motor_gear[k]
+            p = amp.profile
+            amp.set_profile(ProfileParams(
+                p.velocity_rad_s if velocity_rad_s is None else velocity_rad_s * g,
+                p.acceleration_rad_s2 if acceleration_rad_s2 is None else acceleration_rad_s2 * g,
+                p.deceleration_rad_s2 if deceleration_rad_s2 is None else deceleration_rad_s2 * g))
+
+    def fault_reset(self) -> None:
+        for amp in self.amplifiers:
+            amp.fault_reset()
+
+    def step(self, n_periods: int = 1) -> None:
+        """Advance ``n_periods`` control periods (lockstep: nothing moves between calls)."""
+        m, d = self.model, self.data
+        idx = self.index
+        dt = self.dt
+        act = idx.actuator
+        qadr, vadr = idx.qpos, idx.dof
+        motor_joint = self._motor_joint.tolist()
+        motor_gear = self._motor_gear.tolist()
+        ktg = (self._kt * self._motor_gear).tolist()
+        qref = self._q_ref.tolist()
+        amps = self.amplifiers
+        webots_j = np.flatnonzero(np.isfinite(self._webots_target))
+        servo = self.config.webots
+        tau = self._torque_joint
+        for _ in range(n_periods * self.config.substeps):
+            q = d.qpos[qadr].tolist()
+            v = d.qvel[vadr].tolist()
+            tau[:] = 0.0
+            for k, amp in enumerate(amps):
+                j = motor_joint[k]
+                g = motor_gear[k]
+                i = amp.update(dt, g * (q[j] - qref[j]), g * v[j])
+                tau[j] += ktg[k] * i
+            for j in webots_j:
+                bias = d.qfrc_bias[vadr[j]] - d.qfrc_passive[vadr[j]]
+                tau[j] = servo.torque_nm(self._webots_target[j], q[j], v[j],
+                                         d.M[idx.mass_diag[j]], bias, dt)
+            d.ctrl[act[act >= 0]] = tau[act >= 0]
+            mujoco.mj_step(m, d)
+            self.steps += 1
+        self._fresh = False
+        if not np.all(np.isfinite(d.qacc)) or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            raise SimulationDiverged(f"MuJoCo integration diverged at t = {d.time:.3f} s")
+
+    def _forward(self) -> None:
+        if not self._fresh:
+            mujoco.mj_forward(self.model, self.data)
+            self._fresh = True
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def read(self) -> SensorSnapshot:
+        """Sensor values at the end of the last control period, with seeded noise."""
+        self._forward()
+        d, idx, nz = self.data, self.index, self.noise
+        sig = nz.noise
+        q = d.qpos[idx.qpos].copy()
+        v = d.qvel[idx.dof].copy()
+        actuated = self._gear > 0
+        # Relative motor encoders through the gear (seed 3.3), referenced at start.
+        counts = encoder_counts(self._gear * (q - self._q_ref))
+        q_enc = np.where(actuated, self._q_ref + qc_to_rad(1.0) * counts
+                         / np.where(actuated, self._gear, 1.0), np.nan)
+        # EPOS velocity actual, whole rpm (object 0x606C).
+        w_m = self._gear * v + nz.normal(sig.motor_velocity_rad_s, N_JOINTS)
+        v_enc = np.where(actuated, rpm_to_rad_s(np.round(rad_s_to_rpm(w_m)))
+                         / np.where(actuated, self._gear, 1.0), np.nan)
+        code = potentiometer_code(q, self.lower_rad, self.upper_rad,
+                                  nz.normal(sig.potentiometer_lsb, N_JOINTS))
+        q_pot = np.where(actuated, potentiometer_angle(code, self.lower_rad, self.upper_rad),
+                         np.nan)
+        i = np.array([amp.current_demand_a for amp in self.amplifiers])
+        i_meas = np.round((i + nz.normal(sig.current_a, N_MOTORS)) * 1000.0) / 1000.0
+        fts = {}
+        for side in ("right", "left"):
+            # MuJoCo's force/torque sensors give the wrench of the leg (parent) on the foot
+            # subtree (child); the FTS reports the foot's wrench on the leg: negated.
+            f = -self._sensor(f"{side}_fts_force")
+            t = -self._sensor(f"{side}_fts_torque")
+            fts[side] = Wrench(f + nz.normal(sig.fts_force_n, 3),
+                               t + nz.normal(sig.fts_torque_nm, 3))
+        quat = self._sensor("imu_quat")
+        quat = quat_mul(quat, small_rotation_quat(nz.normal(sig.imu_orientation_rad, 3)))
+        imu = ImuSample(quat / np.linalg.norm(quat),
+                        self._sensor("imu_gyro") + nz.normal(sig.imu_gyro_rad_s, 3),
+                        self._sensor("imu_acc") + nz.normal(sig.imu_accel_m_s2, 3))
+        self.sequence += 1
+        return SensorSnapshot(
+            time_s=float(d.time), sequence=self.sequence, joint_position_rad=q_enc,
+            joint_velocity_rad_s=v_enc, joint_absolute_rad=q_pot, motor_current_a=i_meas,
+            fts_right=fts["right"], fts_left=fts["left"], imu=imu,
+            amplifier_fault=np.array([amp.fault for amp in self.amplifiers]),
+            valid={"encoders": True, "potentiometers": True, "currents": True, "fts": True,
+                   "imu": True})
+
+    def _sensor(self, name: str) -> np.ndarray:
+        adr, dim = self.index.sensor_adr[name]
+        return self.data.sensordata[adr:adr + dim].copy()
+
+    # --- ground truth ---------------------------------------------------------------------
+    def contact_forces(self) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+        """Per foot, the floor contacts as (point in world, force on the foot in world)."""
+        self._forward()
+        m, d, idx = self.model, self.data, self.index
+        out: dict[str, list] = {"right": [], "left": []}
+        f6 = np.zeros(6)
+        for c in range(d.ncon):
+            con = d.contact[c]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            for side, geoms in idx.foot_geoms.items():
+                if idx.floor_geom in (g1, g2) and (g1 in geoms or g2 in geoms):
+                    mujoco.mj_contactForce(m, d, c, f6)
+                    frame = con.frame.reshape(3, 3)
+                    f_world = frame.T @ f6[:3]  # force of geom1 on geom2, world axes
+                    if g1 in geoms:  # the foot is geom1: it receives the opposite
+                        f_world = -f_world
+                    out[side].append((con.pos.copy(), f_world))
+        return out
+
+    @staticmethod
+    def _cop(contacts: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
+        fz = sum(f[2] for _, f in contacts)
+        if fz <= 1e-9:
+            return None
+        return sum(p * f[2] for p, f in contacts) / fz
+
+    def ground_truth(self) -> GroundTruth:
+        self._forward()
+        m, d, idx = self.model, self.data, self.index
+        contacts = self.contact_forces()
+        if idx.base_qpos is not None:
+            a = idx.base_qpos
+            pos, quat = d.qpos[a:a + 3].copy(), d.qpos[a + 3:a + 7].copy()
+            vel_local = d.qvel[0:6]
+            R = d.xmat[idx.link_body[0]].reshape(3, 3)
+            lin = vel_local[0:3].copy()  # free joint: linear velocity in world frame
+            ang = R @ vel_local[3:6]  # angular velocity in the body frame
+        else:
+            b = idx.link_body[0]
+            pos, quat = d.xpos[b].copy(), d.xquat[b].copy()
+            lin, ang = np.zeros(3), np.zeros(3)
+        tau = np.zeros(N_JOINTS)
+        mask = idx.actuator >= 0
+        tau[mask] = d.actuator_force[idx.actuator[mask]]
+        all_contacts = contacts["right"] + contacts["left"]
+        return GroundTruth(
+            time_s=float(d.time), base_position_m=pos, base_quat_wxyz=quat,
+            base_linear_velocity_m_s=lin, base_angular_velocity_rad_s=ang,
+            joint_position_rad=d.qpos[idx.qpos].copy(),
+            joint_velocity_rad_s=d.qvel[idx.dof].copy(),
+            joint_acceleration_rad_s2=d.qacc[idx.dof].copy(),
+            joint_torque_nm=tau,
+            joint_axis_position_m=d.xanchor[[m.body_jntadr[b] for b in idx.joint_body]].copy(),
+            com_m=d.subtree_com[idx.link_body[0]].copy(),
+            contact_force_right_n=sum((f for _, f in contacts["right"]), np.zeros(3)),
+            contact_force_left_n=sum((f for _, f in contacts["left"]), np.zeros(3)),
+            cop_right_m=self._cop(contacts["right"]), cop_left_m=self._cop(contacts["left"]),
+            zmp_m=self._cop(all_contacts))
+
+    def body_kinematics(self, bodies: np.ndarray, points: str) -> tuple[np.ndarray, ...]:
+        """World position, velocity and acceleration (each (n, 3)) of a point on each body:
+        ``points='origin'`` the body frame origin (= its parent joint's axis point here),
+        ``'com'`` the body's CoM.  Accelerations are classical (gravity excluded)."""
+        self._forward()
+        m, d = self.model, self.data
+        mujoco.mj_rnePostConstraint(m, d)
+        n = len(bodies)
+        p, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        res = np.zeros(6)
+        g = m.opt.gravity
+        for k, b in enumerate(bodies):
+            b = int(b)
+            origin = d.xpos[b]
+            point = origin if points == "origin" else d.xipos[b]
+            r = point - origin
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)
+            w, v0 = res[:3].copy(), res[3:].copy()
+            mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)
+            dw, a0 = res[:3].copy(), res[3:].copy()
+            p[k] = point
+            v[k] = v0 + np.cross(w, r)
+            # mj_objectAcceleration gives the classical acceleration of the frame origin
+            # (omega x v included) in MuJoCo's gravity-offset convention (the world
+            # accelerates at -g): add g back.
+            a[k] = a0 + g + np.cross(dw, r) + np.cross(w, np.cross(w, r))
+        return p, v, a
+
+    def joint_point_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Seed P_j: (19, 3) position, velocity, acceleration of every joint's axis point."""
+        return self.body_kinematics(self.index.joint_body, "origin")
+
+    def link_com_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Seed P: (n_links, 3) CoM position, velocity, acceleration, description link order."""
+        return self.body_kinematics(self.index.link_body, "com")
+
+    def close(self) -> None:
+        self.write(CommandSet.disabled())
+
+
+# --- command helpers ---------------------------------------------------------------------
+def joint_to_motor(values_19: np.ndarray) -> np.ndarray:
+    """Copy a joint 19-vector to the 23 motors (both motors of a dual joint get the value)."""
+    v = np.asarray(values_19, dtype=float)
+    return np.array([v[s.joint.index] for s in MOTORS_BY_INDEX])
+
+
+def motor_modes(mode: AmplifierMode, single_motor: bool = False) -> np.ndarray:
+    """Every motor in ``mode``; ``single_motor``: the second motors of the dual joints
+    disabled (the seed's fallback, 7.3.1 approach 3)."""
+    modes = np.full(N_MOTORS, int(mode))
+    if single_motor:
+        for k, s in enumerate(MOTORS_BY_INDEX):
+            if s.unit == 2:
+                modes[k] = int(AmplifierMode.DISABLED)
+    return modes
+
+
+def position_command(q_target_rad: np.ndarray,
+                     mode: AmplifierMode = AmplifierMode.PROFILE_POSITION,
+                     single_motor: bool = False) -> CommandSet:
+    """All actuated joints to the targets in a position mode (toe entries are ignored)."""
+    z = np.zeros(N_MOTORS)
+    return CommandSet(motor_modes(mode, single_motor), joint_to_motor(q_target_rad), z, z.copy())
+
+
+def torque_command(tau_joint_nm: np.ndarray, desc: RobotDescription | None = None,
+                   share_first: np.ndarray | float = 0.5) -> CommandSet:
+    """Current mode for joint torques: ``I = tau / (K_T G)`` per joint, split over the two
+    motors of a dual joint with ``share_first`` (fraction for motor 1; 0.5 = equal load
+    sharing, 1.0 = single-motor fallback)."""
+    desc = desc or default_description()
+    tau = np.asarray(tau_joint_nm, dtype=float)
+    share = np.broadcast_to(np.asarray(share_first, dtype=float), (N_JOINTS,))
+    current = np.zeros(N_MOTORS)
+    for k, s in enumerate(MOTORS_BY_INDEX):
+        spec = desc.joint(s.joint)
+        i_total = tau[s.joint.index] / (MOTORS[spec.motor].torque_constant_nm_per_a
+                                        * spec.gear_ratio)
+        if s.joint in DUAL_MOTOR:
+            f = share[s.joint.index] if s.unit == 1 else 1.0 - share[s.joint.index]
+            current[k] = f * i_total
+        else:
+            current[k] = i_total
+    z = np.zeros(N_MOTORS)
+    return CommandSet(np.full(N_MOTORS, int(AmplifierMode.CURRENT)), z, z.copy(), current)
+
+
+__all__ = ["GroundTruth", "PositionServo", "SimConfig", "SimulationDiverged", "TOES",
+           "VirtualRobot", "joint_to_motor", "motor_modes", "position_command",
+           "torque_command"]

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from aaubot.errors import ConfigError
-from aaubot.robot.description import RobotDescription, default_description
+from aaubot.robot.description import RobotDescription
 from aaubot.robot.joints import JOINT_NAMES
 from aaubot.robot.model_files import mjcf_text
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import socket
 import struct
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 from aaubot.errors import ProtocolError
@@ -31,7 +31,7 @@ DEFAULT_PORT = 7450
 DEFAULT_HOST = "127.0.0.1"
 
 
-class ErrorCode(str, Enum):
+class ErrorCode(StrEnum):
     """The ``error.code`` values of a failed reply."""
 
     EMPTY_FRAME = "empty_frame"  # N = 0

@@ -204,7 +204,8 @@ def step_metrics(t: np.ndarray, y: np.ndarray, y0: float, y1: float,
     return rise, settle, overshoot
 
 
-def arm_step(step_deg: float = -10.0, seconds: float = 2.0, joint: Joint = Joint.LEFT_SHOULDER_PITCH,
+def arm_step(step_deg: float = -10.0, seconds: float = 2.0,
+             joint: Joint = Joint.LEFT_SHOULDER_PITCH,
              config: SimConfig | None = None) -> StepResult:
     """Seed Fig. 7.13: the robot stands (DSP) with every joint held at zero, then the left
     arm gets a step in profile-position mode (trajectory generator + position PID, EPOS

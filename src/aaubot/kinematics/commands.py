@@ -136,7 +136,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--poses", type=int, default=10000, help="targets for the closed form")
     p.add_argument("--numerical-poses", type=int, default=200,
                    help="how many of them the (slow) numerical IK solves")
-    p.add_argument("--numerical-tol", type=float, default=1e-12,
+    p.add_argument("--numerical-tol", type=float, default=1e-10,
                    help="numerical IK stop: max residual (m, rad)")
     p.add_argument("--repeat", type=int, default=5, help="closed-form timing: best of N runs")
     p.add_argument("--seed", type=int, default=0, help="random seed")

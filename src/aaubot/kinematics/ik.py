@@ -118,46 +118,64 @@ class LegGeometry:
         )
 
 
-def _bmT(R: np.ndarray) -> np.ndarray:
-    return np.swapaxes(R, -1, -2)
+# The batched code works on "structure of arrays": a stack of N vectors is (3, N) and of N
+# rotation matrices (3, 3, N), so every formula below is elementwise on contiguous (N,)
+# rows -- several times faster in numpy than batched (N, 3, 3) matrix products.
 
 
-def _bmv(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("...ij,...j->...i", R, v)
+def _soa_vec(v, n: int) -> np.ndarray:
+    v = np.atleast_2d(np.asarray(v, dtype=float))
+    return np.ascontiguousarray(np.broadcast_to(v, (n, 3)).T)
 
 
-def leg_ik_physical(geo: LegGeometry, foot_position_m: np.ndarray, foot_rotation: np.ndarray):
-    """Physical leg angles (N, 6) [yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll]
-    and a status (N,) for the ankle (foot-frame origin) pose in the pelvis frame.
+def _soa_rot(R, n: int) -> np.ndarray:
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    return np.ascontiguousarray(np.moveaxis(np.broadcast_to(R, (n, 3, 3)), 0, -1))
 
-    Written component-wise on (N,) arrays: the batched form of the module's steps 1-5."""
-    A = np.atleast_2d(np.asarray(foot_position_m, dtype=float))
-    Rf = np.asarray(foot_rotation, dtype=float).reshape(-1, 3, 3)
-    n = max(len(A), len(Rf))
-    A = np.broadcast_to(A, (n, 3))
-    Rf = np.broadcast_to(Rf, (n, 3, 3))
+
+def _matT_mat(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A^T B for (3, 3, N) stacks."""
+    return np.array([[A[0, i] * B[0, k] + A[1, i] * B[1, k] + A[2, i] * B[2, k]
+                      for k in range(3)] for i in range(3)])
+
+
+def _matT_vec(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A^T v for a (3, 3, N) stack and (3, N) vectors."""
+    return np.array([A[0, i] * v[0] + A[1, i] * v[1] + A[2, i] * v[2] for i in range(3)])
+
+
+def _mat_vec(A: np.ndarray, v) -> np.ndarray:
+    """A v for a (3, 3, N) stack and a (3,) or (3, N) vector."""
+    return np.array([A[i, 0] * v[0] + A[i, 1] * v[1] + A[i, 2] * v[2] for i in range(3)])
+
+
+def leg_ik_soa(geo: LegGeometry, A: np.ndarray, Rf: np.ndarray):
+    """Physical leg angles (6, N) [yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll]
+    and a status (N,) for ankle positions A (3, N) and foot rotations Rf (3, 3, N) in the
+    pelvis frame: the module's steps 1-5, elementwise."""
+    n = A.shape[1]
     dx, _, dz = geo.hip_offset_m
     Y = geo.hip_yaw_m
     status = np.zeros(n, dtype=np.int8)
     # 1. yaw: w = x_f x (r - dz e_z), r = A - Y
-    xf0, xf1, xf2 = Rf[:, 0, 0], Rf[:, 1, 0], Rf[:, 2, 0]
-    r0, r1, r2 = A[:, 0] - Y[0], A[:, 1] - Y[1], A[:, 2] - Y[2] - dz
+    xf0, xf1, xf2 = Rf[0, 0], Rf[1, 0], Rf[2, 0]
+    r0, r1, r2 = A[0] - Y[0], A[1] - Y[1], A[2] - Y[2] - dz
     w0 = xf1 * r2 - xf2 * r1
     w1 = xf2 * r0 - xf0 * r2
     flip = np.where(w1 < 0, -1.0, 1.0)  # branch |psi| < 90 deg
     psi = np.arctan2(-w0 * flip, w1 * flip)
     status[np.hypot(w0, w1) < 1e-9] = IKStatus.SINGULAR
     cp, sp = np.cos(psi), np.sin(psi)
-    # H = Y + R_z(psi) d;  leg = A - H;  l1 = R_z^T leg
-    g0 = A[:, 0] - Y[0] - cp * dx
-    g1 = A[:, 1] - Y[1] - sp * dx
-    g2 = A[:, 2] - Y[2] - dz
+    # H = Y + R_z(psi) d;  leg g = A - H;  l1 = R_z(psi)^T g
+    g0 = r0 - cp * dx
+    g1 = r1 - sp * dx
+    g2 = r2
     l1x, l1y, l1z = cp * g0 + sp * g1, -sp * g0 + cp * g1, g2
     # 2. hip roll, branch |phi_h| <= 90 deg (also for a raised foot)
     down = np.where(l1z > 0, -1.0, 1.0)
     phi_h = np.arctan2(l1y * down, -l1z * down)
     cr, sr = np.cos(phi_h), np.sin(phi_h)
-    l2x, l2z = l1x, -sr * l1y + cr * l1z  # R_x(phi_h)^T l1 (y component is zero)
+    l2x, l2z = l1x, -sr * l1y + cr * l1z  # R_x(phi_h)^T l1 (its y component is zero)
     # 3. knee (eq. 5.45-5.48, typo fixed)
     Lt, Ls = geo.thigh_m, geo.shin_m
     c = (g0 * g0 + g1 * g1 + g2 * g2 - Lt**2 - Ls**2) / (2 * Lt * Ls)
@@ -165,33 +183,42 @@ def leg_ik_physical(geo: LegGeometry, foot_position_m: np.ndarray, foot_rotation
     status[(c < -1 - REACH_TOLERANCE) & (status == 0)] = IKStatus.TOO_CLOSE
     theta_k = np.arccos(np.clip(c, -1.0, 1.0))
     # 4. hip pitch: R_y(theta_h) v = l2 with v = thigh + R_y(theta_k) shin
-    vx, vz = -Ls * np.sin(theta_k), -Lt - Ls * np.cos(theta_k)
-    theta_h = wrap_angle(np.arctan2(l2x, l2z) - np.arctan2(vx, vz))
+    sk, ck = np.sin(theta_k), np.cos(theta_k)
+    theta_h = wrap_angle(np.arctan2(l2x, l2z) - np.arctan2(-Ls * sk, -Lt - Ls * ck))
     # 5. ankle: M = R_y(-b) R_x(-phi_h) G, G = R_z(psi)^T R_f, b = theta_h + theta_k
-    G0 = cp[:, None] * Rf[:, 0] + sp[:, None] * Rf[:, 1]
-    G1 = -sp[:, None] * Rf[:, 0] + cp[:, None] * Rf[:, 1]
-    G2 = Rf[:, 2]
-    X2_0 = -sr * G1[:, 0] + cr * G2[:, 0]
+    G00 = cp * Rf[0, 0] + sp * Rf[1, 0]
+    G10, G11, G12 = (-sp * Rf[0, 0] + cp * Rf[1, 0], -sp * Rf[0, 1] + cp * Rf[1, 1],
+                     -sp * Rf[0, 2] + cp * Rf[1, 2])
+    X2_0 = -sr * G10 + cr * Rf[2, 0]
     b = theta_h + theta_k
     cb, sb = np.cos(b), np.sin(b)
-    m00 = cb * G0[:, 0] - sb * X2_0
-    m20 = sb * G0[:, 0] + cb * X2_0
-    m11 = cr * G1[:, 1] + sr * G2[:, 1]
-    m12 = cr * G1[:, 2] + sr * G2[:, 2]
-    theta_a = np.arctan2(-m20, m00)
-    phi_a = np.arctan2(-m12, m11)
-    angles = np.stack([psi, phi_h, theta_h, theta_k, theta_a, phi_a], axis=1)
-    return angles, status
+    theta_a = np.arctan2(-(sb * G00 + cb * X2_0), cb * G00 - sb * X2_0)
+    phi_a = np.arctan2(-(cr * G12 + sr * Rf[2, 2]), cr * G11 + sr * Rf[2, 1])
+    return np.array([psi, phi_h, theta_h, theta_k, theta_a, phi_a]), status
+
+
+def leg_ik_physical(geo: LegGeometry, foot_position_m: np.ndarray, foot_rotation: np.ndarray):
+    """:func:`leg_ik_soa` for (N, 3) positions and (N, 3, 3) rotations in the pelvis frame;
+    returns angles (N, 6) and status (N,)."""
+    A = np.atleast_2d(np.asarray(foot_position_m, dtype=float))
+    Rf = np.asarray(foot_rotation, dtype=float).reshape(-1, 3, 3)
+    n = max(len(A), len(Rf))
+    angles, status = leg_ik_soa(geo, _soa_vec(A, n), _soa_rot(Rf, n))
+    return angles.T, status
 
 
 def waist_ik(torso_rotation_in_pelvis: np.ndarray) -> np.ndarray:
     """(N, 3) seed angles [theta_15 yaw, theta_16 roll, theta_17 pitch] from
     R_pelvis_torso = R_z(theta_15) R_y(theta_17) R_x(theta_16) (mechanism order, D3)."""
     R = np.asarray(torso_rotation_in_pelvis, dtype=float).reshape(-1, 3, 3)
-    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    return np.stack([yaw, roll, pitch], axis=1)
+    return _waist_soa(_soa_rot(R, len(R))).T
+
+
+def _waist_soa(R: np.ndarray) -> np.ndarray:
+    pitch = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    return np.array([yaw, roll, pitch])
 
 
 class InverseKinematics:
@@ -207,24 +234,23 @@ class InverseKinematics:
             q_out: np.ndarray | None = None):
         """Seed angles of one leg for world poses of the pelvis and of that foot's sole frame
         (origin at the toe joint, axes of the foot).  Returns (q (N, 19), status (N,))."""
-        geo = self.legs[side]
-        Rp = np.asarray(pelvis_rotation, dtype=float).reshape(-1, 3, 3)
-        pp = np.atleast_2d(np.asarray(pelvis_position_m, dtype=float))
-        Rs = np.asarray(sole_rotation, dtype=float).reshape(-1, 3, 3)
-        ps = np.atleast_2d(np.asarray(sole_position_m, dtype=float))
-        # Foot (ankle) frame in the pelvis frame: T_pf = T_wp^-1 T_ws T_sf, T_sf = trans(-s).
-        n = max(len(Rp), len(pp), len(Rs), len(ps))
-        Rp, pp = np.broadcast_to(Rp, (n, 3, 3)), np.broadcast_to(pp, (n, 3))
-        Rs, ps = np.broadcast_to(Rs, (n, 3, 3)), np.broadcast_to(ps, (n, 3))
-        R_pf = np.matmul(_bmT(Rp), Rs)
-        ankle_world = ps - Rs @ geo.sole_in_foot_m
-        p_pf = np.einsum("nji,nj->ni", Rp, ankle_world - pp)
-        angles, status = leg_ik_physical(geo, p_pf, R_pf)
-        n = len(angles)
+        n = _batch_size(pelvis_position_m, pelvis_rotation, sole_position_m, sole_rotation)
         q = np.zeros((n, N_JOINTS)) if q_out is None else q_out
-        for k, j in enumerate(geo.joints):
-            q[:, j.index] = geo.signs[k] * angles[:, k]
+        status = self._leg_soa(side, _soa_vec(pelvis_position_m, n),
+                               _soa_rot(pelvis_rotation, n), _soa_vec(sole_position_m, n),
+                               _soa_rot(sole_rotation, n), q)
         return q, status
+
+    def _leg_soa(self, side, pp, Rp, ps, Rs, q):
+        geo = self.legs[side]
+        # Foot (ankle) frame in the pelvis frame: T_pf = T_wp^-1 T_ws T_sf, T_sf = trans(-s).
+        R_pf = _matT_mat(Rp, Rs)
+        ankle_world = ps - _mat_vec(Rs, geo.sole_in_foot_m)
+        p_pf = _matT_vec(Rp, ankle_world - pp)
+        angles, status = leg_ik_soa(geo, p_pf, R_pf)
+        for k, j in enumerate(geo.joints):
+            q[:, j.index] = geo.signs[k] * angles[k]
+        return status
 
     def solve(self, pelvis_position_m, pelvis_rotation, right_sole_position_m,
               right_sole_rotation, left_sole_position_m, left_sole_rotation,
@@ -235,19 +261,20 @@ class InverseKinematics:
         ``torso_rotation`` is the torso's world orientation (default: the pelvis's);
         ``arms_rad`` = (theta_18, theta_19); ``toes_rad`` = (theta_1, theta_14).
         With ``check`` the first failing pose raises; otherwise it is flagged."""
-        Rp = np.asarray(pelvis_rotation, dtype=float).reshape(-1, 3, 3)
-        pp = np.atleast_2d(np.asarray(pelvis_position_m, dtype=float))
-        n = max(len(Rp), len(pp), len(np.atleast_2d(right_sole_position_m)),
-                len(np.atleast_2d(left_sole_position_m)))
+        n = _batch_size(pelvis_position_m, pelvis_rotation, right_sole_position_m,
+                        right_sole_rotation, left_sole_position_m, left_sole_rotation)
         q = np.zeros((n, N_JOINTS))
-        _, st_r = self.leg("right", pp, Rp, right_sole_position_m, right_sole_rotation, q)
-        _, st_l = self.leg("left", pp, Rp, left_sole_position_m, left_sole_rotation, q)
+        pp, Rp = _soa_vec(pelvis_position_m, n), _soa_rot(pelvis_rotation, n)
+        st_r = self._leg_soa("right", pp, Rp, _soa_vec(right_sole_position_m, n),
+                             _soa_rot(right_sole_rotation, n), q)
+        st_l = self._leg_soa("left", pp, Rp, _soa_vec(left_sole_position_m, n),
+                             _soa_rot(left_sole_rotation, n), q)
         status = np.where(st_r != 0, st_r, st_l).astype(np.int8)
-        Rt = Rp if torso_rotation is None else np.asarray(torso_rotation, dtype=float)
-        waist = waist_ik(_bmT(Rp) @ Rt.reshape(-1, 3, 3))
-        q[:, Joint.WAIST_YAW.index] = waist[:, 0]
-        q[:, Joint.WAIST_ROLL.index] = waist[:, 1]
-        q[:, Joint.WAIST_PITCH.index] = waist[:, 2]
+        Rt = Rp if torso_rotation is None else _soa_rot(torso_rotation, n)
+        waist = _waist_soa(_matT_mat(Rp, Rt))
+        q[:, Joint.WAIST_YAW.index] = waist[0]
+        q[:, Joint.WAIST_ROLL.index] = waist[1]
+        q[:, Joint.WAIST_PITCH.index] = waist[2]
         arms = np.broadcast_to(np.asarray(arms_rad, dtype=float), (n, 2))
         q[:, Joint.RIGHT_SHOULDER_PITCH.index] = arms[:, 0]
         q[:, Joint.LEFT_SHOULDER_PITCH.index] = arms[:, 1]
@@ -255,12 +282,11 @@ class InverseKinematics:
         q[:, Joint.RIGHT_TOE.index] = toes[:, 0]
         q[:, Joint.LEFT_TOE.index] = toes[:, 1]
         violated = np.zeros(n, dtype=np.int16)
-        below = q < self.lower - LIMIT_TOLERANCE_RAD
-        above = q > self.upper + LIMIT_TOLERANCE_RAD
-        bad = below | above
+        bad = (q < self.lower - LIMIT_TOLERANCE_RAD) | (q > self.upper + LIMIT_TOLERANCE_RAD)
         any_bad = bad.any(axis=1) & (status == 0)
-        violated[any_bad] = np.argmax(bad[any_bad], axis=1) + 1
-        status[any_bad] = IKStatus.JOINT_LIMIT
+        if any_bad.any():
+            violated[any_bad] = np.argmax(bad[any_bad], axis=1) + 1
+            status[any_bad] = IKStatus.JOINT_LIMIT
         result = IKResult(q, status, violated)
         if check and not result.ok.all():
             i = int(np.flatnonzero(~result.ok)[0])
@@ -273,3 +299,13 @@ class InverseKinematics:
             leg = "right leg" if st_r[i] != 0 else "left leg"
             raise UnreachableError(f"{prefix}{leg} target", st.name.lower().replace("_", " "))
         return result
+
+
+def _batch_size(*arrays) -> int:
+    """N of a batch: the largest leading size (vectors (3,) and matrices (3, 3) count as 1)."""
+    n = 1
+    for a in arrays:
+        a = np.asarray(a)
+        if a.ndim in (2, 3) and not (a.ndim == 2 and a.shape == (3, 3)):
+            n = max(n, a.shape[0])
+    return n

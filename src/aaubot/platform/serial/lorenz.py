@@ -312,6 +312,12 @@ class LorenzStreamParser:
 
     _DATA = 0
     _STX = 1
+    AMBIGUITY_WINDOW_BYTES = 60
+    """Longest wait (unstuffed bytes, 12 frames) to tell the counter from a counting
+    data byte before taking the earliest alignment."""
+    MIN_TRUSTED_RUN = 8
+    """Frames a sync must last before a later re-sync reports the counter gap: a sync
+    that dies sooner may have been on a data byte, its counters are not trusted."""
 
     def __init__(self, *, sosm: bool = True, max_backlog_bytes: int | None = 4096):
         if max_backlog_bytes is not None and max_backlog_bytes < 64:
@@ -324,6 +330,8 @@ class LorenzStreamParser:
         self._synced = False
         self._expected: int = 0
         self._last_counter: int | None = None
+        self._run_frames = 0
+        self._ambiguous_from = 0
         self._garbage_start: int | None = None
         self._garbage_len = 0
         self.garbage_bytes_total = 0
@@ -436,7 +444,7 @@ class LorenzStreamParser:
             j = i
             while j < n and tokens[j][0] == self._DATA:
                 j += 1
-            i += self._consume_data(i, j, events)
+            i += self._consume_data(i, j, events, final or j < n)
             if j == n:
                 break           # the tail (< 15 bytes) waits for more bytes or finish()
             # an STX follows: the tail cannot become a frame
@@ -450,6 +458,8 @@ class LorenzStreamParser:
     def _synced_lost_by_stx(self, events: list[StreamEvent], offset: int) -> None:
         if self._synced:
             self._synced = False
+            if self._run_frames < self.MIN_TRUSTED_RUN:
+                self._last_counter = None
             events.append(StreamIssue(StreamIssueKind.SYNC_LOST, offset, 0,
                                       "SOSM stream interrupted by a telegram start (lone "
                                       "0x02)"))
@@ -497,7 +507,57 @@ class LorenzStreamParser:
                                                 payload[4:]), start))
         return k - i
 
-    def _consume_data(self, i: int, j: int, events: list[StreamEvent]) -> int:
+    def _counts_up(self, q: int, j: int) -> tuple[int, bool]:
+        """Frames that count up from the counter candidate at token q (within tokens[:j])
+        and whether the run breaks before j."""
+        tokens = self._tokens
+        c = tokens[q][1]
+        k = 1
+        while q + 5 * k < j:
+            if tokens[q + 5 * k][1] != (c + k) & 0xFF:
+                return k, True
+            k += 1
+        return k, False
+
+    def _find_sync(self, p: int, j: int, final: bool) -> int:
+        """Token index of the first counter of a sync (seed 4.7.2: three consecutive
+        counters), -1 if none, -2 if undecided.
+
+        A data byte that happens to count up by one per frame (a slowly ramping signal's
+        low byte) also passes the three-counter test; when two alignments pass, the one
+        whose run breaks first within the bytes at hand is data, and with no break yet
+        the parser waits for more bytes (up to :attr:`AMBIGUITY_WINDOW_BYTES`, then it
+        takes the earliest).  Deviation S1 (the seed uses the first match)."""
+        tokens = self._tokens
+        q = p
+        while q + 10 < j:
+            c = tokens[q][1]
+            if tokens[q + 5][1] == (c + 1) & 0xFF and tokens[q + 10][1] == (c + 2) & 0xFF:
+                break
+            q += 1
+        else:
+            return -1
+        runs = {}
+        for d in range(5):
+            r = q + d
+            if r + 10 < j:
+                length, broken = self._counts_up(r, j)
+                if length >= 3:
+                    runs[r] = (length, broken)
+        if len(runs) == 1:
+            return q
+        alive = [r for r, (_, broken) in runs.items() if not broken]
+        if len(alive) == 1:
+            return alive[0]
+        if not alive:
+            return max(runs, key=lambda r: runs[r][0])
+        if final or j - q >= self.AMBIGUITY_WINDOW_BYTES:
+            return alive[0]
+        self._ambiguous_from = q
+        return -2
+
+    def _consume_data(self, i: int, j: int, events: list[StreamEvent],
+                      final: bool = False) -> int:
         """Consume SOSM data tokens[i:j]; returns how many were used (the rest wait)."""
         tokens = self._tokens
         if not self.sosm:
@@ -518,16 +578,17 @@ class LorenzStreamParser:
                 events.append(StreamIssue(
                     StreamIssueKind.SYNC_LOST, tokens[p + 4][2], 1,
                     f"counter {counter}, expected {self._expected}"))
+                if self._run_frames < self.MIN_TRUSTED_RUN:
+                    self._last_counter = None
                 continue
             # out of sync: look for counters c, c+1, c+2 at q, q+5, q+10
-            found = -1
-            q = p
-            while q + 10 < j:
-                c = tokens[q][1]
-                if tokens[q + 5][1] == (c + 1) & 0xFF and tokens[q + 10][1] == (c + 2) & 0xFF:
-                    found = q
-                    break
-                q += 1
+            found = self._find_sync(p, j, final)
+            if found == -2:     # two alignments fit: wait for more bytes to decide
+                keep_from = max(p, self._ambiguous_from - 4)
+                for t in tokens[p:keep_from]:
+                    self._garbage(t[2])
+                p = keep_from
+                break
             if found < 0:
                 keep_from = max(p, j - 14)  # the last 14 bytes may still start a sync
                 for t in tokens[p:keep_from]:
@@ -541,6 +602,7 @@ class LorenzStreamParser:
             counter = tokens[first + 4][1]
             self._synced = True
             self._expected = counter
+            self._run_frames = 0
             events.append(SyncAcquired(tokens[first][2], counter))
             if self._last_counter is not None:
                 missing = (counter - self._last_counter - 1) & 0xFF
@@ -564,3 +626,4 @@ class LorenzStreamParser:
         events.append(SosmFrame(counter, a, b, tokens[p][2]))
         self._last_counter = counter
         self._expected = (counter + 1) & 0xFF
+        self._run_frames += 1

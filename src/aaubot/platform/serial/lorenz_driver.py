@@ -18,7 +18,7 @@ import numpy as np
 
 from aaubot.errors import DeviceError
 from aaubot.platform.calibration import FtsCalibration
-from aaubot.platform.serial.driver import DriverState, SerialStreamDriver
+from aaubot.platform.serial.driver import SerialStreamDriver
 from aaubot.platform.serial.fts_layout import (
     AmplifierSpec,
     Foot,
@@ -82,6 +82,8 @@ class FtsAmplifierDriver(SerialStreamDriver):
         self._latest: FtsReading | None = None
         self._latest_lock = threading.Lock()
         self._replies: list[Telegram] = []
+        self._counting = False   # frames count once the SOSM start is acknowledged
+        self._awaiting_sosm_ack = False
 
     # -- start-up -----------------------------------------------------------------------
     def _request(self, telegram: Telegram, want: set[int], what: str) -> Telegram:
@@ -109,7 +111,7 @@ class FtsAmplifierDriver(SerialStreamDriver):
             if not data and time.monotonic() >= deadline:
                 raise DeviceError(f"FTS amplifier on {self.port}: no answer to {what} within "
                                   f"{self.reply_timeout_s:g} s (is it powered and connected?)")
-            self._consume(data, time.monotonic())
+            self.samples += self._consume(data, time.monotonic())
 
     def _handshake(self) -> None:
         # stop a stream left running by an earlier session, then restart (seed 4.7.2)
@@ -132,7 +134,11 @@ class FtsAmplifierDriver(SerialStreamDriver):
         start = Telegram(LorenzCommand.GOTO_SPECIAL_MODE, sw_id, HOST_ADDRESS,
                          sosm_start_parameters(self.rate, 0, SosmChannels.BOTH))
         self._parser.reset_sync()
-        self._request(start, {LorenzCommand.ACK}, f"SOSM start at {int(self.rate)} S/s")
+        self._awaiting_sosm_ack = True
+        try:
+            self._request(start, {LorenzCommand.ACK}, f"SOSM start at {int(self.rate)} S/s")
+        finally:
+            self._awaiting_sosm_ack = False
 
     def _send_stop(self) -> None:
         if self._serial is not None:
@@ -144,11 +150,13 @@ class FtsAmplifierDriver(SerialStreamDriver):
         newest: SosmFrame | None = None
         for event in self._parser.feed(data):
             if isinstance(event, SosmFrame):
-                if self._state is not DriverState.STARTING:
+                if self._counting:
                     newest = event
                     new += 1
             elif isinstance(event, ReceivedTelegram):
                 self._replies.append(event.telegram)
+                if self._awaiting_sosm_ack and event.telegram.command == LorenzCommand.ACK:
+                    self._counting = True
             elif isinstance(event, StreamIssue):
                 if event.kind is StreamIssueKind.COUNTER_GAP:
                     self.lost_samples += event.length

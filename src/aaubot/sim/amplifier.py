@@ -179,11 +179,18 @@ class AmplifierConfig:
 class TrapezoidalProfile:
     """Online trapezoidal trajectory generator (firmware spec 9.2.1, Fig. 9).
 
-    Each sample the demand velocity moves towards the braking curve
-    ``v* = sign(d) min(v_max, sqrt(2 a_dec |d|))`` (d = target - demand position), its
-    change limited by ``a_acc dt`` when speeding up and ``a_dec dt`` when slowing down; the
-    position integrates the velocity with the trapezoidal rule.  A new target takes effect
-    at once from the present demand position and velocity ("change set immediately").
+    Each sample the demand velocity moves towards the braking curve, i.e. the largest
+    speed towards the target from which a ramp at the deceleration ``a_dec`` still stops on
+    the target, taken at the *end* of the sample (discrete-time exact with trapezoidal
+    integration; ``D`` distance left, ``u`` present speed towards the target)::
+
+        v* = min(v_max, -a_dec h / 2 + sqrt((a_dec h / 2)^2 + 2 a_dec (D - u h / 2)))
+
+    Its change is limited by ``a_acc h`` when speeding up and ``a_dec h`` when slowing
+    down; the position integrates the velocity with the trapezoidal rule.  A new target
+    takes effect at once from the present demand position and velocity ("change set
+    immediately"); a target closer than the stopping distance is overshot and approached
+    from the other side, as a trapezoidal profile must.
     """
 
     __slots__ = ("position", "velocity", "acceleration", "target")
@@ -207,7 +214,11 @@ class TrapezoidalProfile:
         if d == 0.0 and v == 0.0:
             self.acceleration = 0.0
             return
-        v_star = math.copysign(min(vmax, math.sqrt(2.0 * dec * abs(d))), d)
+        s = 1.0 if d > 0.0 else -1.0 if d < 0.0 else (-1.0 if v > 0.0 else 1.0)
+        half = 0.5 * dec * dt
+        rem = abs(d) - s * v * 0.5 * dt
+        u_star = -half + math.sqrt(half * half + 2.0 * dec * rem) if rem > 0.0 else 0.0
+        v_star = s * min(vmax, u_star)
         dv = v_star - v
         # Speeding up (|v| grows in the direction of v, or starting from rest) uses the
         # acceleration limit, everything else the deceleration limit.
@@ -216,11 +227,11 @@ class TrapezoidalProfile:
         dv = max(-lim, min(lim, dv))
         v_new = v + dv
         p_new = p + 0.5 * (v + v_new) * dt
-        # Arrival: the step reaches or passes the target with a speed that one more
+        # Arrival: within half a deceleration step of the target at a speed that one
         # deceleration step removes.
-        if (self.target - p_new) * d <= 0.0 and abs(v_new) <= dec * dt * 1.000001 + 1e-12:
-            p_new, v_new = self.target, 0.0
-        elif (self.target - p_new) * d <= 0.0 and abs(d) < abs(v) * dt:
+        left = self.target - p_new
+        if abs(v_new) <= dec * dt * (1.0 + 1e-9) and abs(left) <= half * dt * (1.0 + 1e-9) \
+                + 1e-12 * max(1.0, abs(self.target)):
             p_new, v_new = self.target, 0.0
         self.acceleration = (v_new - v) / dt
         self.position, self.velocity = p_new, v_new

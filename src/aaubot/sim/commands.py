@@ -122,10 +122,10 @@ def _inverse_dynamics(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from aaubot.viz.render import render_scenario
-
     if args.output.suffix.lower() not in (".png", ".mp4"):
         raise ConfigError(f"output must end in .png or .mp4, not {args.output.name!r}")
+    from aaubot.viz.render import render_scenario
+
     written = render_scenario(args.output, trajectory_csv=args.trajectory,
                               seconds=args.seconds, fps=args.fps, width=args.width,
                               height=args.height, config=_config(args))

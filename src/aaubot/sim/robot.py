@@ -424,9 +424,9 @@ class VirtualRobot(RobotIO):
             origin = d.xpos[b]
             point = origin if points == "origin" else d.xipos[b]
             r = point - origin
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, b, res, 0)
             w, v0 = res[:3].copy(), res[3:].copy()
-            mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)
+            mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_XBODY, b, res, 0)
             dw, a0 = res[:3].copy(), res[3:].copy()
             p[k] = point
             v[k] = v0 + np.cross(w, r)

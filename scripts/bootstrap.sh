@@ -8,9 +8,11 @@ cd "$root"
 
 # System libraries for headless MuJoCo rendering (EGL on Mesa) and video encoding.
 need_apt=()
-for lib in libEGL.so.1 libEGL_mesa.so.0; do
-    ldconfig -p 2>/dev/null | grep -q "$lib" || need_apt=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2)
-done
+if command -v dpkg >/dev/null; then
+    for pkg in libegl1 libegl-mesa0 libgl1-mesa-dri; do
+        dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
+    done
+fi
 if [ ${#need_apt[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
         echo "[bootstrap] installing system packages: ${need_apt[*]}" >&2

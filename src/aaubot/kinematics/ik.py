@@ -235,13 +235,19 @@ class InverseKinematics:
         """Seed angles of one leg for world poses of the pelvis and of that foot's sole frame
         (origin at the toe joint, axes of the foot).  Returns (q (N, 19), status (N,))."""
         n = _batch_size(pelvis_position_m, pelvis_rotation, sole_position_m, sole_rotation)
-        q = np.zeros((n, N_JOINTS)) if q_out is None else q_out
+        qT = np.zeros((N_JOINTS, n))
         status = self._leg_soa(side, _soa_vec(pelvis_position_m, n),
                                _soa_rot(pelvis_rotation, n), _soa_vec(sole_position_m, n),
-                               _soa_rot(sole_rotation, n), q)
-        return q, status
+                               _soa_rot(sole_rotation, n), qT)
+        if q_out is None:
+            return qT.T.copy(), status
+        geo = self.legs[side]
+        idx = [j.index for j in geo.joints]
+        q_out[:, idx] = qT[idx].T
+        return q_out, status
 
-    def _leg_soa(self, side, pp, Rp, ps, Rs, q):
+    def _leg_soa(self, side, pp, Rp, ps, Rs, qT):
+        """Fill the leg's rows of qT (19, N) with seed angles; return the status (N,)."""
         geo = self.legs[side]
         # Foot (ankle) frame in the pelvis frame: T_pf = T_wp^-1 T_ws T_sf, T_sf = trans(-s).
         R_pf = _matT_mat(Rp, Rs)
@@ -249,7 +255,7 @@ class InverseKinematics:
         p_pf = _matT_vec(Rp, ankle_world - pp)
         angles, status = leg_ik_soa(geo, p_pf, R_pf)
         for k, j in enumerate(geo.joints):
-            q[:, j.index] = geo.signs[k] * angles[k]
+            qT[j.index] = geo.signs[k] * angles[k]
         return status
 
     def solve(self, pelvis_position_m, pelvis_rotation, right_sole_position_m,
@@ -263,24 +269,25 @@ class InverseKinematics:
         With ``check`` the first failing pose raises; otherwise it is flagged."""
         n = _batch_size(pelvis_position_m, pelvis_rotation, right_sole_position_m,
                         right_sole_rotation, left_sole_position_m, left_sole_rotation)
-        q = np.zeros((n, N_JOINTS))
+        qT = np.zeros((N_JOINTS, n))
         pp, Rp = _soa_vec(pelvis_position_m, n), _soa_rot(pelvis_rotation, n)
         st_r = self._leg_soa("right", pp, Rp, _soa_vec(right_sole_position_m, n),
-                             _soa_rot(right_sole_rotation, n), q)
+                             _soa_rot(right_sole_rotation, n), qT)
         st_l = self._leg_soa("left", pp, Rp, _soa_vec(left_sole_position_m, n),
-                             _soa_rot(left_sole_rotation, n), q)
+                             _soa_rot(left_sole_rotation, n), qT)
         status = np.where(st_r != 0, st_r, st_l).astype(np.int8)
         Rt = Rp if torso_rotation is None else _soa_rot(torso_rotation, n)
         waist = _waist_soa(_matT_mat(Rp, Rt))
-        q[:, Joint.WAIST_YAW.index] = waist[0]
-        q[:, Joint.WAIST_ROLL.index] = waist[1]
-        q[:, Joint.WAIST_PITCH.index] = waist[2]
+        qT[Joint.WAIST_YAW.index] = waist[0]
+        qT[Joint.WAIST_ROLL.index] = waist[1]
+        qT[Joint.WAIST_PITCH.index] = waist[2]
         arms = np.broadcast_to(np.asarray(arms_rad, dtype=float), (n, 2))
-        q[:, Joint.RIGHT_SHOULDER_PITCH.index] = arms[:, 0]
-        q[:, Joint.LEFT_SHOULDER_PITCH.index] = arms[:, 1]
+        qT[Joint.RIGHT_SHOULDER_PITCH.index] = arms[:, 0]
+        qT[Joint.LEFT_SHOULDER_PITCH.index] = arms[:, 1]
         toes = np.broadcast_to(np.asarray(toes_rad, dtype=float), (n, 2))
-        q[:, Joint.RIGHT_TOE.index] = toes[:, 0]
-        q[:, Joint.LEFT_TOE.index] = toes[:, 1]
+        qT[Joint.RIGHT_TOE.index] = toes[:, 0]
+        qT[Joint.LEFT_TOE.index] = toes[:, 1]
+        q = qT.T.copy()
         violated = np.zeros(n, dtype=np.int16)
         bad = (q < self.lower - LIMIT_TOLERANCE_RAD) | (q > self.upper + LIMIT_TOLERANCE_RAD)
         any_bad = bad.any(axis=1) & (status == 0)

@@ -1,0 +1,75 @@
+"""`aaubot model linearize`: the linear model for control design (seed 5.5.2, 7.2)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from aaubot.cli import float_list, print_json
+from aaubot.dynamics.linear import SAMPLE_TIME_S, linearize, plot_pole_map
+
+
+def _linearize(args: argparse.Namespace) -> int:
+    theta0 = None if args.theta_deg is None else np.radians(args.theta_deg)
+    lin = linearize(args.support, theta0=theta0, inputs=args.inputs,
+                    sample_time_s=args.sample_time)
+    poles = lin.poles()
+    doc = {
+        "support": args.support,
+        "model": f"SSP-{args.support[0].upper()} pinned toe (seed 5.5.1)",
+        "states": lin.A.shape[0],
+        "inputs": lin.B.shape[1],
+        "outputs": lin.C.shape[0],
+        "controllable_rank": lin.controllable_rank(),
+        "observable_rank": lin.observable_rank(),
+        "unstable_modes": lin.unstable_modes(),
+        "sample_time_s": lin.sample_time_s,
+        "max_real_pole_1_s": float(poles.real.max()),
+        "max_discrete_pole_magnitude": float(np.abs(lin.discrete_poles()).max()),
+        "operating_point_deg": np.degrees(lin.theta0_rad).tolist(),
+        "operating_torque_nm": lin.tau0_nm.tolist(),
+        "drift_norm": float(np.linalg.norm(lin.drift)),
+        "state_names": lin.state_names,
+        "input_names": lin.input_names,
+        "output_names": lin.output_names,
+    }
+    if args.plot:
+        plot_pole_map(lin, args.plot, discrete=args.discrete_plot)
+        doc["plot"] = str(args.plot)
+    if args.json:
+        print_json(doc)
+        return 0
+    print(f"{doc['model']}: {doc['states']} states, {doc['inputs']} inputs, "
+          f"{doc['outputs']} outputs (eq. 5.29-5.30)")
+    print(f"  PBH controllability rank {doc['controllable_rank']}, observability rank "
+          f"{doc['observable_rank']} (eq. 7.1-7.4)")
+    print(f"  {doc['unstable_modes']} unstable modes, largest real part "
+          f"{doc['max_real_pole_1_s']:.3f} 1/s; ZOH at Ts = {lin.sample_time_s:g} s (eq. 7.5)")
+    print(f"  drift at the operating point |f(x0, u0)| = {doc['drift_norm']:.3g} "
+          "(0 at an equilibrium)")
+    if args.plot:
+        print(f"  wrote {args.plot}")
+    return 0
+
+
+def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    p = groups["model"].add_parser(
+        "linearize", help="linearise the pinned-toe dynamics (38 states, seed eq. 5.29-5.30)",
+        description="Linearise the seed's SSP model (support toe pinned) about an operating "
+                    "point (default: the upright zero pose of seed Fig. 7.4 with gravity-"
+                    "compensating torques), discretise by ZOH and test controllability and "
+                    "observability (PBH, seed eq. 7.1-7.4).")
+    p.add_argument("--support", choices=("right", "left"), default="right",
+                   help="support foot: right = SSP-R, left = SSP-L (default %(default)s)")
+    p.add_argument("--inputs", choices=("actuated", "all"), default="actuated",
+                   help="inputs: the 17 actuated joints (seed 5.5.4) or all 19 (eq. 7.1)")
+    p.add_argument("--theta-deg", type=float_list(19), metavar="A1,...,A19",
+                   help="operating point: 19 joint angles in deg, seed order and sign")
+    p.add_argument("--sample-time", type=float, default=SAMPLE_TIME_S,
+                   help="ZOH sample time in s (default %(default)g, eq. 7.5)")
+    p.add_argument("--plot", metavar="FILE", help="write the pole map (seed Fig. 7.5)")
+    p.add_argument("--discrete-plot", action="store_true",
+                   help="plot the discrete poles with the unit circle instead")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_linearize)

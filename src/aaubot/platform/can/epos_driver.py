@@ -1,0 +1,672 @@
+"""EPOS/CANopen driver for the 23 amplifiers on five buses (seed 4.6, App. J, K).
+
+Built on python-can (any :class:`can.BusABC`: a PEAK adapter, python-can ``virtual``, the
+simulated buses of :mod:`~aaubot.platform.can.simbus` or the loopback hub of
+:mod:`~aaubot.platform.can.hub`) and ``canopen`` (``RemoteNode`` SDO client with the maxon
+EDS, NMT master, PDO maps written with ``canopen``'s ``PdoMap.save``).
+
+Start-up (pre-operational, by SDO; seed 4.6.1): disable, mode of operation (0x6060), the
+PDO plan's mappings (0x1400-0x1A03, transmission type 1 for the TxPDOs), position-loop
+gains (0x60FB, seed Table 7.1), current limits (0x6410, deviation D7), software position
+limits (0x607D, Table 5.3), following-error window (0x6065, default 2000 qc = the seed's
+"2000 ticks", 7.5), profile parameters; then NMT start and shutdown -> enable through the
+control word PDO 0x501.
+
+The cycle (seed 3.2.4, Fig. 4.9): SYNC on every bus -> TxPDOs (Table J.7) arrive -> the
+RxPDO commands (J.1-J.3) -> the control word (J.4).  A sample counts only if its TxPDO
+arrived after that cycle's SYNC was on the bus and before the read deadline (the latest
+moment that still leaves the bus time for the command frames).
+
+Faults (DESIGN.md: degrade to a safe state, never crash with amplifiers enabled): an EMCY
+(0x8611 following error, 0x8210 PDO length, ...), an SDO timeout or abort during
+configuration, a bus-off on send, a node that stays silent for ``watchdog_cycles``
+cycles (unplugged) -> every amplifier is disabled (control word 0x0000 "disable voltage"
+on every bus that still works), the reason is logged and kept in :attr:`EposDriver.faults`.
+Frames with COB-IDs that belong to nothing in the plan are counted and reported.
+
+Units at the API: joint-side rad and rad/s (seed sign convention), motor current A;
+converted with the gear ratios of seed Table 5.2 (:mod:`~aaubot.platform.can.units`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+import can
+import canopen
+import numpy as np
+from canopen.sdo import SdoAbortedError, SdoCommunicationError
+
+from aaubot.errors import DeviceError
+from aaubot.platform.can.epos_emulator import PositionRegulatorGains
+from aaubot.platform.can.od import (
+    COB_EMCY_BASE,
+    COB_HEARTBEAT,
+    COB_NMT,
+    COB_SDO_RX,
+    COB_SDO_TX,
+    COB_SYNC,
+    PDO_COB_ID_INVALID,
+    Controlword,
+    DriveState,
+    EmcyCode,
+    Obj,
+    load_object_dictionary,
+)
+from aaubot.platform.can.plan import BUSES, COB_CONTROLWORD, PdoPlan, TxPdo
+from aaubot.platform.can.simbus import SimCanEndpoint
+from aaubot.platform.can.timing import BITRATE_BPS, worst_case_frame_bits
+from aaubot.platform.can.units import joint_units, pot_angle_of_mv
+from aaubot.robot.description import MOTORS, default_description
+from aaubot.robot.joints import N_JOINTS, Joint
+from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS, MotorSlot
+from aaubot.robotio.interface import AmplifierMode
+
+log = logging.getLogger(__name__)
+
+SEED_POSITION_GAINS = PositionRegulatorGains(kp=100, ki=10, kd=200, velocity_feedforward=1600,
+                                             acceleration_feedforward=1000)
+"""Seed Table 7.1 (P 100, I 10, D 200, K_omega 1600 uA/(rad/s), K_alpha 1000 uA/(rad/s^2))."""
+
+
+class FaultReason(Enum):
+    EMCY = "emcy"
+    FOLLOWING_ERROR = "following_error"
+    SDO_TIMEOUT = "sdo_timeout"
+    SDO_ABORT = "sdo_abort"
+    BUS_OFF = "bus_off"
+    DEVICE_SILENT = "device_silent"
+    ENABLE_FAILED = "enable_failed"
+
+
+@dataclass(frozen=True)
+class DriverFault:
+    """Why the driver went to its safe state."""
+
+    reason: FaultReason
+    detail: str
+    bus: int | None = None
+    node_id: int | None = None
+    code: int | None = None
+    time_s: float = 0.0
+
+    def to_json(self) -> dict:
+        return {"reason": self.reason.value, "detail": self.detail, "bus": self.bus,
+                "node_id": self.node_id,
+                "code": None if self.code is None else f"0x{self.code:04X}"}
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """Settings of the driver; defaults reproduce the seed."""
+
+    plan: PdoPlan = field(default_factory=PdoPlan)
+    rate_hz: float = 250.0  # seed 3.1 (Johnnie's 250 Hz)
+    gains: PositionRegulatorGains = SEED_POSITION_GAINS
+    max_following_error_qc: int = 2000  # seed 7.5 "2000 ticks" (0x6065 default)
+    sdo_timeout_s: float = 0.3
+    watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> device silent
+    profile_velocity_rpm: int = 5000  # profile position mode (0x6081)
+    profile_acceleration_rpm_s: int = 100_000  # 0x6083 / 0x6084
+    enable_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ValueError(f"rate must be > 0 Hz, got {self.rate_hz}")
+        if self.watchdog_cycles < 1:
+            raise ValueError("watchdog_cycles must be >= 1")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass
+class CycleRecord:
+    """One cycle's bookkeeping (for the throughput test, seed App. I)."""
+
+    index: int
+    sync_time_s: float
+    fresh: np.ndarray  # (23,) bool: every TxPDO of the motor arrived in time
+
+
+_TX_FORMAT = {TxPdo.TX1: "<ii", TxPdo.TX2: "<ihh", TxPdo.TX3: "<ihh"}
+
+
+class _BusLink:
+    """The driver's side of one bus."""
+
+    def __init__(self, number: int, bus: can.BusABC, motors: tuple[MotorSlot, ...]):
+        self.number = number
+        self.bus = bus
+        self.motors = motors
+        self.network = canopen.Network(bus)
+        self.notifier: can.Notifier | None = None
+        self.sync_tx_time: float | None = None
+        self.sync_pending_since: float | None = None
+        self.bus_off = False
+
+
+class EposDriver:
+    """Drives the EPOS amplifiers of AAU-BOT1 over up to five CAN buses.
+
+    ``buses`` maps bus number (1..5, Table K.1) to a python-can bus; only the motors on
+    the given buses are driven.  ``on_fault`` is called once when the safe state is
+    entered."""
+
+    def __init__(self, buses: dict[int, can.BusABC], config: DriverConfig | None = None,
+                 on_fault: Callable[[DriverFault], None] | None = None,
+                 clock: Callable[[], float] | None = None):
+        self.config = config or DriverConfig()
+        self.plan = self.config.plan
+        unknown = set(buses) - set(BUSES)
+        if unknown:
+            raise ValueError(f"unknown bus numbers {sorted(unknown)}; buses are {BUSES}")
+        self.links = {n: _BusLink(n, b, self.plan.motors_on_bus(n))
+                      for n, b in sorted(buses.items())}
+        self.motors = tuple(m for link in self.links.values() for m in link.motors)
+        self._sim = any(isinstance(b, SimCanEndpoint) for b in buses.values())
+        if clock is None:
+            first = next(iter(buses.values()))
+            clock = first.time if isinstance(first, SimCanEndpoint) else time.time
+        self.clock = clock
+        self.on_fault = on_fault
+        self.faults: list[DriverFault] = []
+        self.safe = False
+        self.unknown_cob_ids: dict[int, int] = {}
+        self.records: list[CycleRecord] = []
+        self.cycle_index = 0
+        self._lock = threading.RLock()
+        self._complete = threading.Event()
+        self._cycle_open = False
+        self._expected: dict[int, tuple[int, TxPdo]] = {}  # COB-ID -> (motor index, TxPDO)
+        self._known: set[int] = set()
+        # Latest measurement per motor (EPOS units) and freshness of this cycle.
+        self.position_qc = np.zeros(N_MOTORS, dtype=np.int64)
+        self.velocity_rpm = np.zeros(N_MOTORS, dtype=np.int64)
+        self.current_ma = np.zeros(N_MOTORS, dtype=np.int64)
+        self.pot_mv = np.zeros(N_MOTORS, dtype=np.int64)
+        self.amplifier_fault = np.zeros(N_MOTORS, dtype=bool)
+        self._received: dict[int, float] = {}  # COB-ID -> timestamp this cycle
+        self._silent_cycles = np.zeros(N_MOTORS, dtype=np.int64)
+        self._active = np.zeros(N_MOTORS, dtype=bool)
+        for m in self.motors:
+            self._active[m.index] = True
+        # Commands, joint side (seed order 1..19) and per-motor current.
+        self._command_joint = np.zeros(N_JOINTS)
+        self._command_current_a = np.zeros(N_MOTORS)
+        self._have_command = False
+        self._build_tables()
+        self._connect()
+
+    # ---- set-up ------------------------------------------------------------------------
+    def _build_tables(self) -> None:
+        for m in self.motors:
+            for tx in self.plan.tx_pdos:
+                self._expected[tx.cob_id(m.node_id)] = (m.index, tx)
+            for base in (COB_EMCY_BASE, COB_SDO_TX, COB_SDO_RX, COB_HEARTBEAT):
+                self._known.add(base + m.node_id)
+        self._known |= {COB_NMT, COB_SYNC, COB_CONTROLWORD}
+        self._known |= {f.cob_id for f in self.plan.command_frames}
+        self._known |= set(self._expected)
+        self._n_expected = {n: sum(1 for cob, (i, _) in self._expected.items()
+                                   if MOTORS_BY_INDEX[i].can_bus == n) for n in self.links}
+
+    def _connect(self) -> None:
+        for link in self.links.values():
+            for m in link.motors:
+                node = canopen.RemoteNode(m.node_id, load_object_dictionary(m.node_id))
+                node.sdo.RESPONSE_TIMEOUT = self.config.sdo_timeout_s
+                node.sdo.MAX_RETRIES = 0
+                link.network.add_node(node)
+                node.emcy.add_callback(self._emcy_callback(link.number, m.node_id))
+            if isinstance(link.bus, SimCanEndpoint):
+                link.bus.add_listener(self._listener(link))
+                link.bus.add_tx_listener(self._tx_listener(link))
+            else:
+                link.notifier = can.Notifier(link.bus, [_FnListener(self._listener(link))], 0.1)
+
+    def _listener(self, link: _BusLink) -> Callable[[can.Message], None]:
+        def on_message(msg: can.Message) -> None:
+            if msg.is_error_frame or msg.is_remote_frame:
+                return
+            cob = msg.arbitration_id
+            hit = self._expected.get(cob)
+            if hit is not None:
+                self._on_tpdo(link, cob, hit, msg)
+                return
+            if cob not in self._known:
+                with self._lock:
+                    self.unknown_cob_ids[cob] = self.unknown_cob_ids.get(cob, 0) + 1
+                return
+            link.network.notify(cob, msg.data, msg.timestamp)
+        return on_message
+
+    def _tx_listener(self, link: _BusLink) -> Callable[[can.Message], None]:
+        def on_tx(msg: can.Message) -> None:
+            if msg.arbitration_id == COB_SYNC:
+                link.sync_tx_time = msg.timestamp
+        return on_tx
+
+    def _emcy_callback(self, bus: int, node_id: int) -> Callable:
+        def on_emcy(err) -> None:
+            code = int(err.code)
+            if code == 0:
+                return  # "error reset / no error"
+            motor = next(m for m in self.motors if m.node_id == node_id)
+            self.amplifier_fault[motor.index] = True
+            reason = FaultReason.FOLLOWING_ERROR if code == EmcyCode.FOLLOWING_ERROR \
+                else FaultReason.EMCY
+            self.enter_safe_state(DriverFault(
+                reason, f"EMCY {EmcyCode.describe(code)} ({code:#06x}) from node "
+                f"{node_id:#04x} ({motor.name}) on bus {bus}", bus, node_id, code,
+                self.clock()))
+        return on_emcy
+
+    def node(self, node_id: int) -> canopen.RemoteNode:
+        for link in self.links.values():
+            if node_id in link.network:
+                return link.network[node_id]
+        raise KeyError(f"no amplifier {node_id:#x} on the driven buses")
+
+    # ---- configuration (pre-operational, SDO) ------------------------------------------
+    def configure(self, parallel: bool = True) -> None:
+        """Bring every amplifier to pre-operational and write the configuration by SDO.
+        Buses are configured in parallel threads.  Raises :class:`DeviceError` (after
+        entering the safe state) on an SDO timeout or abort."""
+        errors: list[BaseException] = []
+
+        def run(link: _BusLink) -> None:
+            try:
+                self._configure_bus(link)
+            except BaseException as exc:  # reported below
+                errors.append(exc)
+
+        if parallel and len(self.links) > 1:
+            threads = [threading.Thread(target=run, args=(link,), name=f"epos-cfg-{n}")
+                       for n, link in self.links.items()]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+        else:
+            for link in self.links.values():
+                run(link)
+        if errors:
+            exc = errors[0]
+            if isinstance(exc, DeviceError):
+                raise exc
+            raise DeviceError(f"configuration failed: {exc}") from exc
+
+    def _configure_bus(self, link: _BusLink) -> None:
+        self._send(link, can.Message(arbitration_id=COB_NMT, is_extended_id=False,
+                                     data=bytes([0x80, 0])))
+        for m in link.motors:
+            try:
+                self._configure_node(link, m)
+            except SdoCommunicationError as exc:
+                fault = DriverFault(FaultReason.SDO_TIMEOUT,
+                                    f"no SDO answer from node {m.node_id:#04x} ({m.name}) "
+                                    f"on bus {link.number}: {exc}", link.number, m.node_id,
+                                    time_s=self.clock())
+                self.enter_safe_state(fault)
+                raise DeviceError(fault.detail) from exc
+            except SdoAbortedError as exc:
+                fault = DriverFault(FaultReason.SDO_ABORT,
+                                    f"node {m.node_id:#04x} ({m.name}) on bus {link.number} "
+                                    f"refused a configuration value: {exc}", link.number,
+                                    m.node_id, int(exc.code), self.clock())
+                self.enter_safe_state(fault)
+                raise DeviceError(fault.detail) from exc
+
+    def _configure_node(self, link: _BusLink, m: MotorSlot) -> None:
+        cfg = self.config
+        node = link.network[m.node_id]
+        sdo = node.sdo
+        units = joint_units(m.joint)
+        spec = default_description().joint(m.joint)
+        motor = MOTORS[spec.motor]
+        sdo[Obj.CONTROLWORD].raw = Controlword.FAULT_RESET
+        sdo[Obj.CONTROLWORD].raw = Controlword.DISABLE_VOLTAGE
+        sdo[Obj.MODES_OF_OPERATION].raw = int(self.plan.mode)
+        sdo[Obj.MAX_FOLLOWING_ERROR].raw = cfg.max_following_error_qc
+        g = cfg.gains
+        pcp = sdo[Obj.POSITION_CONTROL_PARAMETER]
+        pcp[1].raw, pcp[2].raw, pcp[3].raw = g.kp, g.ki, g.kd
+        pcp[4].raw, pcp[5].raw = g.velocity_feedforward, g.acceleration_feedforward
+        limit_ma = int(motor.max_current_a * 1000)
+        sdo[Obj.MOTOR_DATA][1].raw = limit_ma // 2  # continuous current (I2t), D7
+        sdo[Obj.MOTOR_DATA][2].raw = limit_ma  # output current limit
+        lo, hi = sorted((units.position_qc(spec.lower_rad), units.position_qc(spec.upper_rad)))
+        sdo[Obj.SOFTWARE_POSITION_LIMIT][1].raw = lo
+        sdo[Obj.SOFTWARE_POSITION_LIMIT][2].raw = hi
+        if self.plan.mode is AmplifierMode.PROFILE_POSITION:
+            sdo[Obj.PROFILE_VELOCITY].raw = cfg.profile_velocity_rpm
+            sdo[Obj.PROFILE_ACCELERATION].raw = cfg.profile_acceleration_rpm_s
+            sdo[Obj.PROFILE_DECELERATION].raw = cfg.profile_acceleration_rpm_s
+        self._write_pdo_maps(link, node, m)
+
+    def _write_pdo_maps(self, link: _BusLink, node: canopen.RemoteNode, m: MotorSlot) -> None:
+        rx = {p.number: p for p in self.plan.rx_mappings(m)}
+        tx = {p.number: p for p in self.plan.tx_mappings(m)}
+        for maps, plan_maps, is_tx in ((node.rpdo, rx, False), (node.tpdo, tx, True)):
+            maps.read(from_od=True)
+            for number in range(1, 5):
+                pdo_map = maps[number]
+                p = plan_maps.get(number)
+                if p is None or not p.enabled:
+                    cob = pdo_map.cob_id if p is None else p.cob_id
+                    pdo_map.com_record[1].raw = cob | PDO_COB_ID_INVALID
+                    continue
+                pdo_map.clear()
+                for index, subindex, bits in p.entries:
+                    pdo_map.add_variable(index, subindex, bits)
+                pdo_map.cob_id = p.cob_id
+                pdo_map.trans_type = 1 if is_tx else 255  # TxPDO: synchronous, every SYNC
+                pdo_map.inhibit_time = None
+                pdo_map.event_timer = None
+                pdo_map.enabled = True
+                pdo_map.rtr_allowed = not is_tx
+                pdo_map.save()
+                try:  # the driver decodes PDOs itself (fast path); drop canopen's decoder
+                    link.network.unsubscribe(pdo_map.cob_id, pdo_map.on_message)
+                except (KeyError, ValueError):
+                    pass
+
+    # ---- operation ---------------------------------------------------------------------
+    def start(self) -> None:
+        """NMT start, then shutdown -> enable operation through the control word PDO, and
+        check every statusword by SDO.  Raises :class:`DeviceError` if one stays off."""
+        self._check_not_safe()
+        for link in self.links.values():
+            self._send(link, can.Message(arbitration_id=COB_NMT, is_extended_id=False,
+                                         data=bytes([0x01, 0])))
+        self._hold_measured()
+        for cw in (Controlword.SHUTDOWN, Controlword.ENABLE_OPERATION):
+            for link in self.links.values():
+                self._send_controlword(link, int(cw))
+            self._settle(0.01)
+        deadline = time.monotonic() + self.config.enable_timeout_s
+        pending = list(self.motors)
+        while pending:
+            m = pending[0]
+            try:
+                sw = self.node(m.node_id).sdo[Obj.STATUSWORD].raw
+            except SdoCommunicationError as exc:
+                self._raise_fault(FaultReason.SDO_TIMEOUT, f"no statusword from node "
+                                  f"{m.node_id:#04x} ({m.name}): {exc}", m)
+            if DriveState.from_statusword(sw) == DriveState.OPERATION_ENABLED:
+                pending.pop(0)
+            elif time.monotonic() > deadline:
+                self._raise_fault(FaultReason.ENABLE_FAILED,
+                                  f"node {m.node_id:#04x} ({m.name}) did not enable: "
+                                  f"statusword {sw:#06x}", m)
+            else:
+                self._settle(0.005)
+
+    def _raise_fault(self, reason: FaultReason, detail: str, m: MotorSlot) -> None:
+        fault = DriverFault(reason, detail, m.can_bus, m.node_id, time_s=self.clock())
+        self.enter_safe_state(fault)
+        raise DeviceError(detail)
+
+    def _settle(self, seconds: float) -> None:
+        first = next(iter(self.links.values())).bus
+        if isinstance(first, SimCanEndpoint) and not first.sim.scheduler.realtime:
+            sched = first.sim.scheduler
+            if sched.running:
+                sched.wait_idle(1.0)  # free-running: model time jumps, just let it drain
+            else:
+                sched.run_until(sched.now + seconds)
+            return
+        time.sleep(seconds)
+
+    def _hold_measured(self) -> None:
+        """Until the controller commands, hold where the amplifiers are (by SDO)."""
+        for m in self.motors:
+            try:
+                qc = self.node(m.node_id).sdo[Obj.POSITION_ACTUAL].raw
+            except SdoCommunicationError as exc:
+                self._raise_fault(FaultReason.SDO_TIMEOUT, f"no position from node "
+                                  f"{m.node_id:#04x} ({m.name}): {exc}", m)
+            self.position_qc[m.index] = qc
+            if m.unit == 1:
+                self._command_joint[m.joint.index] = joint_units(m.joint).position_rad(qc)
+
+    def set_joint_setpoints(self, values: np.ndarray) -> None:
+        """Joint-side set-points in seed order 1..19: rad (position modes) or rad/s
+        (velocity mode).  Both motors of a dual joint get the same set-point (Table J.1/J.2)."""
+        values = np.asarray(values, dtype=float)
+        if values.shape != (N_JOINTS,) or not np.all(np.isfinite(values)):
+            raise ValueError(f"joint set-points must be {N_JOINTS} finite values")
+        with self._lock:
+            self._command_joint = values.copy()
+            self._have_command = True
+
+    def set_motor_currents(self, current_a: np.ndarray) -> None:
+        """Per-motor currents (23, A).  Table J.3 carries one current per joint, heard by
+        both motors of a dual joint: their mean is sent (deviation C8)."""
+        current_a = np.asarray(current_a, dtype=float)
+        if current_a.shape != (N_MOTORS,) or not np.all(np.isfinite(current_a)):
+            raise ValueError(f"motor currents must be {N_MOTORS} finite values")
+        with self._lock:
+            self._command_current_a = current_a.copy()
+            self._have_command = True
+
+    # ---- the cycle ---------------------------------------------------------------------
+    @property
+    def command_reserve_s(self) -> float:
+        """Worst-case bus time of one cycle's command frames + control word(s), per bus."""
+        worst = 0
+        for n in self.links:
+            bits = sum(worst_case_frame_bits(f.dlc) for f in self.plan.command_frames
+                       if f.bus == n) + self.plan.controlwords_per_cycle * \
+                worst_case_frame_bits(2)
+            worst = max(worst, bits)
+        return worst / BITRATE_BPS
+
+    def begin_cycle(self) -> float:
+        """Send SYNC on every bus; returns the time it was queued."""
+        self._check_not_safe()
+        t = self.clock()
+        with self._lock:
+            self._received.clear()
+            self._complete.clear()
+            self._cycle_open = True
+            self._cycle_t = t
+            self._deadline = t + self.config.period_s - self.command_reserve_s
+        for link in self.links.values():
+            link.sync_tx_time = None
+            link.sync_pending_since = t
+            self._send(link, can.Message(arbitration_id=COB_SYNC, is_extended_id=False))
+        return t
+
+    @property
+    def read_deadline(self) -> float:
+        return self._deadline
+
+    def _sync_time(self, link: _BusLink) -> float:
+        return link.sync_tx_time if link.sync_tx_time is not None else \
+            (link.sync_pending_since or 0.0)
+
+    def _on_tpdo(self, link: _BusLink, cob: int, hit: tuple[int, TxPdo], msg: can.Message):
+        index, tx = hit
+        with self._lock:
+            if not self._cycle_open or msg.timestamp <= self._sync_time(link) or \
+                    msg.timestamp > self._deadline:
+                return
+            data = msg.data
+            if len(data) < tx.dlc:
+                return  # a short TxPDO is no sample
+            a, b, c = (struct.unpack_from(_TX_FORMAT[tx], data) + (0,))[:3]
+            if tx is TxPdo.TX1:
+                self.velocity_rpm[index], self.position_qc[index] = a, b
+            elif tx is TxPdo.TX2:
+                self.velocity_rpm[index], self.current_ma[index], self.pot_mv[index] = a, b, c
+            else:
+                self.position_qc[index], self.current_ma[index], self.pot_mv[index] = a, b, c
+            self._received[cob] = msg.timestamp
+            if len(self._received) == len(self._expected):
+                self._complete.set()
+
+    def wait_samples(self, timeout_s: float) -> bool:
+        """Real time: wait until every TxPDO of the cycle arrived (True) or timeout."""
+        return self._complete.wait(timeout_s)
+
+    def end_cycle(self) -> CycleRecord:
+        """Close the cycle's read window: account the samples and run the watchdog.
+        Then give the controller the readings and call :meth:`send_commands`."""
+        with self._lock:
+            self._cycle_open = False
+            fresh = np.zeros(N_MOTORS, dtype=bool)
+            fresh[self._active] = True
+            for cob, (index, _) in self._expected.items():
+                if cob not in self._received:
+                    fresh[index] = False
+            record = CycleRecord(self.cycle_index, self._cycle_t, fresh)
+            self.records.append(record)
+            self.cycle_index += 1
+            self._silent_cycles[self._active & ~fresh] += 1
+            self._silent_cycles[fresh] = 0
+        silent = np.flatnonzero(self._silent_cycles >= self.config.watchdog_cycles)
+        if silent.size and not self.safe:
+            m = MOTORS_BY_INDEX[int(silent[0])]
+            names = ", ".join(f"{MOTORS_BY_INDEX[i].node_id:#04x}" for i in silent)
+            self.enter_safe_state(DriverFault(
+                FaultReason.DEVICE_SILENT, f"no TxPDO from node(s) {names} for "
+                f"{self.config.watchdog_cycles} cycles (first: {m.name} on bus {m.can_bus}): "
+                "unplugged or dead", m.can_bus, m.node_id, time_s=self.clock()))
+        return record
+
+    def send_commands(self) -> None:
+        """Send this cycle's command RxPDOs (J.1-J.3) and control word(s) (J.4)."""
+        if self.safe:
+            return
+        plan = self.plan
+        with self._lock:
+            joint = self._command_joint.copy()
+            current = self._command_current_a.copy()
+            if not self._have_command:  # hold the measured positions
+                for m in self.motors:
+                    if m.unit == 1:
+                        joint[m.joint.index] = joint_units(m.joint).position_rad(
+                            int(self.position_qc[m.index]))
+        for link in self.links.values():
+            for frame in plan.command_frames:
+                if frame.bus != link.number:
+                    continue
+                payload = bytearray()
+                for j in frame.joints:
+                    payload += self._encode_setpoint(j, joint, current)
+                self._send(link, can.Message(arbitration_id=frame.cob_id, data=bytes(payload),
+                                             is_extended_id=False))
+            if plan.mode is AmplifierMode.PROFILE_POSITION:
+                self._send_controlword(link, int(Controlword.PP_SETPOINT_CLEARED))
+                self._send_controlword(link, int(Controlword.PP_NEW_SETPOINT))
+            else:
+                self._send_controlword(link, int(Controlword.ENABLE_OPERATION))
+
+    def _encode_setpoint(self, j: Joint, joint: np.ndarray, current_a: np.ndarray) -> bytes:
+        u = joint_units(j)
+        mode = self.plan.mode
+        if mode in (AmplifierMode.POSITION, AmplifierMode.PROFILE_POSITION):
+            return struct.pack("<i", u.position_qc(joint[j.index]))
+        if mode is AmplifierMode.VELOCITY:
+            return struct.pack("<i", u.velocity_rpm(joint[j.index]))
+        motors = [m.index for m in MOTORS_BY_INDEX if m.joint == j]
+        return struct.pack("<h", u.current_ma(float(np.mean(current_a[motors]))))
+
+    def _send_controlword(self, link: _BusLink, cw: int) -> None:
+        self._send(link, can.Message(arbitration_id=COB_CONTROLWORD, is_extended_id=False,
+                                     data=struct.pack("<H", cw)))
+
+    def _send(self, link: _BusLink, msg: can.Message) -> bool:
+        if link.bus_off:
+            return False
+        try:
+            link.bus.send(msg)
+            return True
+        except can.CanError as exc:
+            link.bus_off = True
+            self.enter_safe_state(DriverFault(
+                FaultReason.BUS_OFF, f"bus {link.number} cannot send ({exc}): bus-off or "
+                "adapter lost", link.number, time_s=self.clock()))
+            return False
+
+    # ---- safe state --------------------------------------------------------------------
+    def enter_safe_state(self, fault: DriverFault) -> None:
+        """Disable every amplifier (control word 'disable voltage' on every bus that still
+        sends) and record why.  Idempotent: later faults are recorded, not re-reported."""
+        with self._lock:
+            self.faults.append(fault)
+            first = not self.safe
+            self.safe = True
+        log.error("EPOS driver safe state: %s", fault.detail)
+        if not first:
+            return
+        for link in self.links.values():
+            if not link.bus_off:
+                self._send_controlword(link, int(Controlword.DISABLE_VOLTAGE))
+        if self.on_fault is not None:
+            self.on_fault(fault)
+
+    def _check_not_safe(self) -> None:
+        if self.safe:
+            raise DeviceError(f"EPOS driver is in its safe state: {self.faults[0].detail}")
+
+    def close(self) -> None:
+        """Disable the amplifiers, stop the nodes and release the buses' listeners."""
+        for link in self.links.values():
+            if not link.bus_off:
+                try:
+                    link.bus.send(can.Message(arbitration_id=COB_CONTROLWORD,
+                                              is_extended_id=False,
+                                              data=struct.pack("<H", 0)))
+                    link.bus.send(can.Message(arbitration_id=COB_NMT, is_extended_id=False,
+                                              data=bytes([0x80, 0])))
+                except can.CanError:
+                    pass
+            if link.notifier is not None:
+                link.notifier.stop(1.0)
+
+    # ---- readings ----------------------------------------------------------------------
+    def joint_readings(self) -> dict[str, np.ndarray]:
+        """The newest readings in SI units: joint position (encoder) rad, velocity rad/s,
+        absolute (potentiometer) rad per joint (from the joint's first motor, Table K.1),
+        motor current A per motor; NaN where a joint is not driven."""
+        pos = np.full(N_JOINTS, math.nan)
+        vel = np.full(N_JOINTS, math.nan)
+        absolute = np.full(N_JOINTS, math.nan)
+        cur = np.full(N_MOTORS, math.nan)
+        with self._lock:
+            for m in self.motors:
+                u = joint_units(m.joint)
+                cur[m.index] = u.current_a(int(self.current_ma[m.index]))
+                if m.unit == 1:
+                    pos[m.joint.index] = u.position_rad(int(self.position_qc[m.index]))
+                    vel[m.joint.index] = u.velocity_rad_s(int(self.velocity_rpm[m.index]))
+                    absolute[m.joint.index] = pot_angle_of_mv(int(self.pot_mv[m.index]))
+        return {"joint_position_rad": pos, "joint_velocity_rad_s": vel,
+                "joint_absolute_rad": absolute, "motor_current_a": cur,
+                "amplifier_fault": self.amplifier_fault.copy()}
+
+
+class _FnListener(can.Listener):
+    def __init__(self, fn: Callable[[can.Message], None]):
+        self.fn = fn
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.fn(msg)
+
+    def stop(self) -> None:
+        pass
+
+
+__all__ = ["CycleRecord", "DriverConfig", "DriverFault", "EposDriver", "FaultReason",
+           "SEED_POSITION_GAINS"]

@@ -1,0 +1,716 @@
+"""Emulated maxon EPOS 70/10 amplifiers speaking CANopen (seed 3.4, 4.6, App. J).
+
+One :class:`EposEmulator` per node: a ``canopen`` :class:`~canopen.LocalNode` built from the
+maxon EDS answers SDO and NMT; on top of it this module adds what ``LocalNode`` does not do:
+
+* SYNC (0x080) handling: in OPERATIONAL, every TxPDO with transmission type 1..240 is sent
+  from its mapping (0x1800-0x1803, 0x1A00-0x1A03) every n-th SYNC (type 0xFE/0xFF
+  event-driven PDOs are not emulated);
+* RxPDOs: the COB-IDs and mappings in 0x1400-0x1403 / 0x1600-0x1603 are decoded into the
+  objects they map; a PDO shorter than its mapping raises EMCY 0x8210 (PDO length error);
+* the EPOS device state machine driven by the controlword (firmware spec 8.1, Table 3),
+  the statusword it reports, and modes of operation 0x6060 (1 profile position, 3 profile
+  velocity, -1 position, -2 velocity, -3 current; other modes are refused with SDO abort);
+* the motor: every 1 ms (the EPOS regulator period, seed eq. 7.21) the amplifier's demand
+  goes to a :class:`MotorBackend`, which returns position (qc), velocity (rpm), current (mA)
+  and the potentiometer's 10-bit code;
+* following error: in the position modes, |position demand - actual| > 0x6065 (default
+  2000 qc, the seed's "2000 ticks", 7.5) trips the drive into FAULT with EMCY 0x8611.
+
+Time is taken from the timestamps of the received frames (the simulated bus's model time,
+or the python-can clock on a ``virtual`` bus); the backend is advanced in whole 1 ms ticks.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Protocol, runtime_checkable
+
+import can
+import canopen
+from canopen.sdo import SdoAbortedError
+
+from aaubot.platform.can.od import (
+    COB_EMCY_BASE,
+    COB_SYNC,
+    EPOS_SAMPLE_PERIOD_S,
+    ERROR_REGISTER_OF,
+    PDO_COB_ID_INVALID,
+    QUADCOUNTS_PER_TURN,
+    DriveState,
+    EmcyCode,
+    Obj,
+    Statusword,
+    load_object_dictionary,
+)
+from aaubot.platform.can.units import pot_code_of_angle, pot_mv_of_code
+from aaubot.robot.description import (
+    MOTOR_FRICTION_COULOMB_NM,
+    MOTOR_FRICTION_VISCOUS_NMS,
+    MOTORS,
+    default_description,
+)
+from aaubot.robot.joints import Joint
+from aaubot.robotio.interface import AmplifierMode
+
+log = logging.getLogger(__name__)
+
+EMULATED_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.PROFILE_VELOCITY,
+                            AmplifierMode.POSITION, AmplifierMode.VELOCITY,
+                            AmplifierMode.CURRENT})
+POSITION_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.POSITION})
+ABORT_VALUE_RANGE = 0x06090030
+ABORT_DEVICE_STATE = 0x08000022
+
+
+# ---- the motor backend interface -------------------------------------------------------
+
+@dataclass(frozen=True)
+class PositionRegulatorGains:
+    """EPOS position regulator parameters 0x60FB.1-5 in EPOS units (seed Table 7.1):
+    P, I, D gains and velocity / acceleration feed-forward factors."""
+
+    kp: int = 100
+    ki: int = 10
+    kd: int = 200
+    velocity_feedforward: int = 0  # K_omega, uA / (rad/s)
+    acceleration_feedforward: int = 0  # K_alpha, uA / (rad/s^2)
+
+
+@dataclass(frozen=True)
+class AmplifierDemand:
+    """What the amplifier asks of its motor for the next 1 ms tick.
+
+    ``enabled``: power stage on (state OPERATION_ENABLED or QUICK_STOP_ACTIVE).  Only the
+    demand of the active ``mode`` is meaningful: ``position_qc`` in the position modes
+    (after the profile generator in mode 1), ``velocity_rpm`` in the velocity modes,
+    ``current_ma`` in current mode.  ``velocity_feedforward_rpm`` is the demand's rate of
+    change in the position modes (for the feed-forward terms)."""
+
+    enabled: bool
+    mode: AmplifierMode
+    position_qc: float = 0.0
+    velocity_rpm: float = 0.0
+    current_ma: float = 0.0
+    velocity_feedforward_rpm: float = 0.0
+    gains: PositionRegulatorGains = PositionRegulatorGains()
+    current_limit_ma: int = 10_000
+
+
+@dataclass(frozen=True)
+class MotorSample:
+    """The motor as the amplifier measures it at the end of a tick."""
+
+    position_qc: int  # encoder, quadcounts (2048 pulses x 4 per motor turn)
+    velocity_rpm: int  # motor speed
+    current_ma: int  # motor current
+    potentiometer_code: int  # joint potentiometer, 10-bit ADC code 0..1023
+
+
+@runtime_checkable
+class MotorBackend(Protocol):
+    """The physics behind one amplifier.  Called once per 1 ms amplifier tick."""
+
+    def step(self, demand: AmplifierDemand) -> MotorSample:
+        """Apply ``demand`` for 1 ms and return the measured motor state."""
+        ...
+
+
+class SimpleMotorBackend:
+    """A motor + gear + load inertia with the EPOS regulators, for runs without the
+    virtual robot.
+
+    Mechanics (seed eq. 5.1 without inductance; friction of App. A.1):
+
+        J dw/dt = K_T i - mu w - tau_c sgn(w),   J = J_m + J_load / G^2
+
+    Position regulator (seed Table 7.1, Fig. 7.11; our reading of the units), each 1 ms:
+
+        i_mA = KP/(k_SP k_s) e + KI/(k_SI k_s) sum(e) + KD/(k_SD k_s) (e - e_prev)
+               + K_omega w_d / 1000 + K_alpha a_d / 1000,     e in qc,
+        k_SP = 4, k_SI = 32, k_SD = 1, k_s = 2,
+
+    velocity modes: a PI regulator on motor rpm; current mode: the current follows its
+    demand within the tick (current loop much faster than 1 ms).  Current is clipped at
+    ``current_limit_ma`` (0x6410.2).  ``load_inertia_kg_m2`` is a guess (deviation C7).
+    """
+
+    K_SP, K_SI, K_SD, K_S = 4, 32, 1, 2
+    SUBSTEPS = 2
+
+    def __init__(self, joint: Joint, initial_angle_rad: float = 0.0,
+                 load_inertia_kg_m2: float = 0.05, velocity_kp_ma_per_rpm: float = 2.0,
+                 velocity_ki_ma_per_rpm_tick: float = 0.05):
+        spec = default_description().joint(joint)
+        if spec.motor is None or spec.gear_ratio is None:
+            raise ValueError(f"{joint.joint_name} has no motor")
+        motor = MOTORS[spec.motor]
+        self.joint = joint
+        self.gear_ratio = spec.gear_ratio
+        self.k_t = motor.torque_constant_nm_per_a
+        self.inertia = motor.rotor_inertia_kg_m2 + load_inertia_kg_m2 / self.gear_ratio**2
+        self.theta_m_rad = initial_angle_rad * self.gear_ratio
+        self.omega_m_rad_s = 0.0
+        self.current_a = 0.0
+        self._e_sum = 0.0
+        self._e_prev = 0.0
+        self._v_sum = 0.0
+        self._kv = velocity_kp_ma_per_rpm
+        self._kvi = velocity_ki_ma_per_rpm_tick
+        self._qc_per_rad = QUADCOUNTS_PER_TURN / (2 * math.pi)
+        self._last_demand: AmplifierDemand | None = None
+        self._last_sample: MotorSample | None = None
+        self._settled = False
+
+    @property
+    def joint_angle_rad(self) -> float:
+        return self.theta_m_rad / self.gear_ratio
+
+    def step(self, demand: AmplifierDemand) -> MotorSample:
+        if demand is self._last_demand and self._settled:
+            return self._last_sample  # at rest under an unchanged demand: nothing moves
+        position_qc = self.theta_m_rad * self._qc_per_rad
+        rpm = self.omega_m_rad_s * 60.0 / (2 * math.pi)
+        if not demand.enabled:
+            i_ma = 0.0
+            self._e_sum = self._e_prev = self._v_sum = 0.0
+        elif demand.mode in POSITION_MODES:
+            g = demand.gains
+            e = demand.position_qc - position_qc
+            self._e_sum += e
+            w_d = demand.velocity_feedforward_rpm * 2 * math.pi / 60.0
+            i_ma = (g.kp / (self.K_SP * self.K_S) * e
+                    + g.ki / (self.K_SI * self.K_S) * self._e_sum
+                    + g.kd / (self.K_SD * self.K_S) * (e - self._e_prev)
+                    + g.velocity_feedforward * w_d / 1000.0)
+            self._e_prev = e
+        elif demand.mode in (AmplifierMode.VELOCITY, AmplifierMode.PROFILE_VELOCITY):
+            e = demand.velocity_rpm - rpm
+            self._v_sum += e
+            i_ma = self._kv * e + self._kvi * self._v_sum
+        else:  # current mode
+            i_ma = demand.current_ma
+        limit = float(demand.current_limit_ma)
+        if abs(i_ma) > limit:  # anti-windup: freeze integrators while saturated
+            i_ma = math.copysign(limit, i_ma)
+            if demand.mode in POSITION_MODES:
+                self._e_sum -= demand.position_qc - position_qc
+        self.current_a = i_ma / 1000.0
+        dt = EPOS_SAMPLE_PERIOD_S / self.SUBSTEPS
+        tau_m = self.k_t * self.current_a
+        for _ in range(self.SUBSTEPS):
+            w = self.omega_m_rad_s
+            tau = tau_m - MOTOR_FRICTION_VISCOUS_NMS * w
+            if w == 0.0 and abs(tau) <= MOTOR_FRICTION_COULOMB_NM:
+                continue  # stiction holds
+            direction = w if w != 0.0 else tau
+            w_new = w + dt * (tau - math.copysign(MOTOR_FRICTION_COULOMB_NM, direction)) \
+                / self.inertia
+            if w != 0.0 and w_new * w < 0.0:
+                w_new = 0.0  # friction stops the motor within the substep
+            self.omega_m_rad_s = w_new
+            self.theta_m_rad += dt * w_new
+        sample = MotorSample(
+            position_qc=int(round(self.theta_m_rad * self._qc_per_rad)),
+            velocity_rpm=int(round(self.omega_m_rad_s * 60.0 / (2 * math.pi))),
+            current_ma=int(round(i_ma)),
+            potentiometer_code=pot_code_of_angle(self.joint_angle_rad))
+        # Settled: stiction holds, and the regulator's output cannot change (no error, or
+        # the power stage is off).  Then the next tick under the same demand is identical.
+        error_free = not demand.enabled or demand.mode not in POSITION_MODES or \
+            (demand.position_qc - position_qc == 0.0 and self._e_prev == 0.0)
+        self._settled = self.omega_m_rad_s == 0.0 and error_free and \
+            abs(tau_m) <= MOTOR_FRICTION_COULOMB_NM and \
+            demand.mode is not AmplifierMode.VELOCITY and \
+            demand.mode is not AmplifierMode.PROFILE_VELOCITY
+        self._last_demand = demand
+        self._last_sample = sample
+        return sample
+
+
+# ---- the emulated amplifier ------------------------------------------------------------
+
+_FMT = {1: "B", 2: "b", 3: "h", 4: "i", 5: "B", 6: "H", 7: "I"}  # CANopen type -> struct
+
+
+@dataclass
+class _PdoRuntime:
+    cob_id: int
+    transmission_type: int
+    entries: list[tuple[int, int, int]]
+    struct_fmt: str
+    length: int
+    getters: list[Callable[[], int]] = field(default_factory=list)
+    variables: list = field(default_factory=list)
+
+
+@dataclass
+class EmulatorStats:
+    syncs: int = 0
+    tpdos_sent: int = 0
+    tpdos_overwritten: int = 0
+    rpdos: int = 0
+    emcy_sent: list[int] = field(default_factory=list)
+
+
+class EposEmulator:
+    """One emulated EPOS 70/10 on a ``canopen`` network."""
+
+    def __init__(self, node_id: int, backend: MotorBackend,
+                 sync_response_delay_s: float = 0.0):
+        if not isinstance(backend, MotorBackend):
+            raise TypeError("backend must implement MotorBackend.step(demand)")
+        self.node_id = node_id
+        self.backend = backend
+        self.sync_response_delay_s = sync_response_delay_s
+        self.node = canopen.LocalNode(node_id, load_object_dictionary(node_id))
+        self.node.add_read_callback(self._on_read)
+        self.node.add_write_callback(self._on_write)
+        self.network: canopen.Network | None = None
+        self._submit_replacing: Callable[[can.Message, float], bool] | None = None
+        self.stats = EmulatorStats()
+        self._getters = self._live_getters()
+        self._reset_application()
+
+    # ---- lifecycle ---------------------------------------------------------------------
+    def _reset_application(self) -> None:
+        self.node.data_store.clear()
+        self._cache: dict[tuple[int, int], int] = {}
+        self.state = DriveState.SWITCH_ON_DISABLED
+        self.mode = AmplifierMode.PROFILE_POSITION  # 0x6060 default 1 (EDS)
+        self.gains = PositionRegulatorGains(150, 10, 200, 0, 0)  # EDS defaults of 0x60FB
+        self._controlword = 0
+        self._fault_code = EmcyCode.NO_ERROR
+        self._error_register = 0
+        self._sample = MotorSample(0, 0, 0, pot_code_of_angle(0.0))
+        self._position_setting_qc = 0
+        self._velocity_setting_rpm = 0
+        self._current_setting_ma = 0
+        self._target_position_qc = 0
+        self._target_velocity_rpm = 0
+        self._demand_qc = 0.0
+        self._demand_rate_rpm = 0.0
+        self._profile_velocity_rpm = 0.0
+        self._setpoint_ack = False
+        self._following_error_qc = 0.0
+        self._t0: float | None = None
+        self._ticks = 0
+        self._rx: dict[int, _PdoRuntime] = {}
+        self._tx: list[_PdoRuntime] = []
+        self._sync_count = 0
+        self._demand_key: tuple | None = None
+        self._demand: AmplifierDemand | None = None
+
+    def attach(self, network: canopen.Network,
+               submit_replacing: Callable[[can.Message, float], bool] | None = None) -> None:
+        """Join ``network``; boot (boot-up message) into PRE-OPERATIONAL."""
+        self.network = network
+        self._submit_replacing = submit_replacing
+        network.add_node(self.node)
+        network.subscribe(COB_SYNC, self._on_sync)
+        network.subscribe(0, self._on_nmt)
+        self.node.nmt.send_command(0x81)  # INITIALISING: sends the boot-up frame
+        self.node.nmt.send_command(0x80)  # PRE-OPERATIONAL
+
+    def detach(self) -> None:
+        """Unplug: stop answering and sending anything (a device lost mid-run)."""
+        if self.network is None:
+            return
+        net = self.network
+        for cob in list(self._rx):
+            net.unsubscribe(cob, self._on_rpdo)
+        net.unsubscribe(COB_SYNC, self._on_sync)
+        net.unsubscribe(0, self._on_nmt)
+        self.node.remove_network()
+        net.nodes.pop(self.node_id, None)
+        self._rx.clear()
+        self.network = None
+
+    @property
+    def nmt_state(self) -> str:
+        return self.node.nmt.state
+
+    @property
+    def statusword(self) -> int:
+        sw = int(self.state)
+        if self._following_error_tripped():
+            sw |= Statusword.FOLLOWING_ERROR
+        if self._setpoint_ack:
+            sw |= Statusword.SETPOINT_ACK
+        if self.mode in POSITION_MODES and abs(self._target_position_qc - self._sample.
+                                               position_qc) <= 10 \
+                and self.state == DriveState.OPERATION_ENABLED:
+            sw |= Statusword.TARGET_REACHED
+        return sw
+
+    def _following_error_tripped(self) -> bool:
+        return self._fault_code == EmcyCode.FOLLOWING_ERROR
+
+    @property
+    def enabled(self) -> bool:
+        return self.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+
+    @property
+    def sample(self) -> MotorSample:
+        return self._sample
+
+    # ---- object access -----------------------------------------------------------------
+    def _stored(self, index: int, sub: int = 0) -> int:
+        """A configuration value (written by SDO/PDO, else the EDS default), cached."""
+        key = (index, sub)
+        value = self._cache.get(key)
+        if value is not None:
+            return value
+        od = self.node.object_dictionary[index]
+        var = od if isinstance(od, canopen.objectdictionary.ODVariable) else od[sub]
+        raw = self.node.data_store.get(index, {}).get(sub)
+        if raw is None:
+            value = int(var.default) if var.default is not None else 0
+        else:
+            value = int(var.decode_raw(raw))
+        self._cache[key] = value
+        return value
+
+    def _live_getters(self) -> dict[tuple[int, int], Callable[[], int]]:
+        """Objects whose value is the amplifier's live state, not a stored parameter."""
+        return {
+            (int(Obj.STATUSWORD), 0): lambda: self.statusword,
+            (int(Obj.CONTROLWORD), 0): lambda: self._controlword,
+            (int(Obj.MODES_OF_OPERATION), 0): lambda: int(self.mode),
+            (int(Obj.MODES_OF_OPERATION_DISPLAY), 0): lambda: int(self.mode),
+            (int(Obj.POSITION_ACTUAL), 0): lambda: self._sample.position_qc,
+            (int(Obj.VELOCITY_ACTUAL), 0): lambda: self._sample.velocity_rpm,
+            (int(Obj.CURRENT_ACTUAL), 0): lambda: self._sample.current_ma,
+            (int(Obj.ANALOG_INPUTS), 1): lambda: pot_mv_of_code(
+                self._sample.potentiometer_code),
+            (int(Obj.ANALOG_INPUTS), 2): lambda: 0,
+            (int(Obj.POSITION_DEMAND), 0): lambda: int(round(self._demand_qc)),
+            (int(Obj.FOLLOWING_ERROR_ACTUAL), 0): lambda: max(-32768, min(32767, int(round(
+                self._following_error_qc)))),
+            (int(Obj.ERROR_REGISTER), 0): lambda: self._error_register,
+        }
+
+    def _getter(self, index: int, sub: int) -> Callable[[], int]:
+        live = self._getters.get((index, sub))
+        return live if live is not None else (lambda: self._stored(index, sub))
+
+    def _on_read(self, index: int, subindex: int, od) -> int | None:
+        live = self._getters.get((index, subindex))
+        return None if live is None else live()
+
+    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        value = od.decode_raw(data)
+        self._cache.pop((index, subindex), None)
+        if 0x1400 <= index <= 0x1403 or 0x1600 <= index <= 0x1603 or \
+                0x1800 <= index <= 0x1803 or 0x1A00 <= index <= 0x1A03:
+            if self.nmt_state == "OPERATIONAL":
+                raise SdoAbortedError(ABORT_DEVICE_STATE)
+        elif index == Obj.CONTROLWORD:
+            self._apply_controlword(int(value))
+        elif index == Obj.MODES_OF_OPERATION:
+            try:
+                mode = AmplifierMode(int(value))
+            except ValueError:
+                raise SdoAbortedError(ABORT_VALUE_RANGE) from None
+            if mode not in EMULATED_MODES:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self.mode = mode
+            self._demand_qc = float(self._sample.position_qc)
+            self._profile_velocity_rpm = 0.0
+        elif index == Obj.POSITION_CONTROL_PARAMETER and 1 <= subindex <= 5:
+            name = ("kp", "ki", "kd", "velocity_feedforward", "acceleration_feedforward")
+            self.gains = replace(self.gains, **{name[subindex - 1]: int(value)})
+        elif index == Obj.POSITION_MODE_SETTING:
+            self._position_setting_qc = int(value)
+        elif index == Obj.VELOCITY_MODE_SETTING:
+            self._velocity_setting_rpm = int(value)
+        elif index == Obj.CURRENT_MODE_SETTING:
+            self._current_setting_ma = int(value)
+        elif index == Obj.TARGET_POSITION:
+            self._target_position_qc = int(value)
+        elif index == Obj.TARGET_VELOCITY:
+            self._target_velocity_rpm = int(value)
+
+    # ---- device state machine (firmware spec 8.1, Tables 2-3) --------------------------
+    def _apply_controlword(self, cw: int) -> None:
+        prev = self._controlword
+        self._controlword = cw
+        s = self.state
+        D = DriveState
+        if s == D.FAULT:
+            if cw & 0x80 and not prev & 0x80:  # fault reset, rising edge (transition 15)
+                self._fault_code = EmcyCode.NO_ERROR
+                self._error_register = 0
+                self.state = D.SWITCH_ON_DISABLED
+            return
+        if not cw & 0x02:  # disable voltage (7, 9, 10, 12)
+            self.state = D.SWITCH_ON_DISABLED
+        elif not cw & 0x04:  # quick stop (7, 10, 11)
+            self.state = D.QUICK_STOP_ACTIVE if s == D.OPERATION_ENABLED \
+                else D.SWITCH_ON_DISABLED
+        elif not cw & 0x01:  # shutdown (2, 6, 8)
+            if s in (D.SWITCH_ON_DISABLED, D.SWITCHED_ON, D.OPERATION_ENABLED):
+                self.state = D.READY_TO_SWITCH_ON
+        elif not cw & 0x08:  # switch on (3) / disable operation (5)
+            if s in (D.READY_TO_SWITCH_ON, D.OPERATION_ENABLED):
+                self.state = D.SWITCHED_ON
+        else:  # enable operation (4, 16; 3+4 from READY_TO_SWITCH_ON)
+            if s in (D.READY_TO_SWITCH_ON, D.SWITCHED_ON, D.QUICK_STOP_ACTIVE):
+                if not self.enabled:  # the demand starts where the motor is
+                    self._demand_qc = float(self._sample.position_qc)
+                    self._position_setting_qc = self._sample.position_qc
+                    self._target_position_qc = self._sample.position_qc
+                self.state = D.OPERATION_ENABLED
+        if self.mode == AmplifierMode.PROFILE_POSITION and self.enabled:
+            if cw & 0x10 and not prev & 0x10:  # new set-point (Table 6)
+                self._setpoint_ack = True
+            elif not cw & 0x10:
+                self._setpoint_ack = False
+
+    def fault(self, code: EmcyCode) -> None:
+        """Enter FAULT (power stage off) and send the emergency frame (firmware 12.1)."""
+        if self.state == DriveState.FAULT and self._fault_code == code:
+            return
+        self.state = DriveState.FAULT
+        self._fault_code = code
+        self._error_register |= ERROR_REGISTER_OF.get(code, 0x01)
+        self.stats.emcy_sent.append(int(code))
+        if self.network is not None:
+            data = struct.pack("<HB5x", int(code), self._error_register)
+            self.network.send_message(COB_EMCY_BASE + self.node_id, data)
+
+    # ---- NMT ---------------------------------------------------------------------------
+    def _on_nmt(self, can_id: int, data: bytes, timestamp: float) -> None:
+        if len(data) < 2 or data[1] not in (0, self.node_id):
+            return
+        cmd = data[0]
+        if cmd == 0x01:
+            self._build_pdos()
+        elif cmd in (0x02, 0x80):
+            self._drop_rx_pdos()
+        elif cmd == 0x81:  # reset node: application reset, boot-up, pre-operational
+            self._drop_rx_pdos()
+            self._reset_application()
+            self.node.nmt.send_command(0x81)
+            self.node.nmt.send_command(0x80)
+        elif cmd == 0x82:
+            self._drop_rx_pdos()
+            self.node.nmt.send_command(0x80)
+
+    def _mapping(self, comm: int, mapping: int) -> _PdoRuntime | None:
+        cob = self._stored(comm, 1)
+        if cob & PDO_COB_ID_INVALID:
+            return None
+        n = self._stored(mapping, 0)
+        entries = []
+        variables = []
+        fmt = "<"
+        for sub in range(1, n + 1):
+            word = self._stored(mapping, sub)
+            index, subindex, bits = word >> 16, (word >> 8) & 0xFF, word & 0xFF
+            od = self.node.object_dictionary[index]
+            var = od if isinstance(od, canopen.objectdictionary.ODVariable) else od[subindex]
+            entries.append((index, subindex, bits))
+            fmt += _FMT[var.data_type]
+            variables.append(var)
+        return _PdoRuntime(cob & 0x7FF, self._stored(comm, 2), entries, fmt,
+                           struct.calcsize(fmt), [self._getter(i, s) for i, s, _ in entries],
+                           variables)
+
+    def _build_pdos(self) -> None:
+        self._drop_rx_pdos()
+        for k in range(4):
+            rx = self._mapping(int(Obj.RXPDO1_COMM) + k, int(Obj.RXPDO1_MAP) + k)
+            if rx is not None and rx.entries:
+                self._rx[rx.cob_id] = rx
+                if self.network is not None:
+                    self.network.subscribe(rx.cob_id, self._on_rpdo)
+        self._tx = []
+        for k in range(4):
+            tx = self._mapping(int(Obj.TXPDO1_COMM) + k, int(Obj.TXPDO1_MAP) + k)
+            if tx is not None and tx.entries:
+                self._tx.append(tx)
+        self._sync_count = 0
+
+    def _drop_rx_pdos(self) -> None:
+        if self.network is not None:
+            for cob in self._rx:
+                self.network.unsubscribe(cob, self._on_rpdo)
+        self._rx = {}
+        self._tx = []
+
+    # ---- cyclic traffic ----------------------------------------------------------------
+    def _on_rpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
+        if self.nmt_state != "OPERATIONAL":
+            return
+        pdo = self._rx.get(can_id)
+        if pdo is None:
+            return
+        self.advance_to(timestamp)
+        self.stats.rpdos += 1
+        if len(data) < pdo.length:
+            self.fault(EmcyCode.CAN_PDO_LENGTH)
+            return
+        values = struct.unpack_from(pdo.struct_fmt, data)
+        for (index, subindex, _), var, value in zip(pdo.entries, pdo.variables, values,
+                                                    strict=True):
+            try:
+                self.node.set_data(index, subindex, var.encode_raw(value))
+            except SdoAbortedError:
+                self.fault(EmcyCode.GENERIC)
+                return
+
+    def _on_sync(self, can_id: int, data: bytes, timestamp: float) -> None:
+        if self.nmt_state != "OPERATIONAL":
+            return
+        self.advance_to(timestamp)
+        self.stats.syncs += 1
+        self._sync_count += 1
+        for pdo in self._tx:
+            if not 1 <= pdo.transmission_type <= 240 or \
+                    self._sync_count % pdo.transmission_type:
+                continue
+            payload = struct.pack(pdo.struct_fmt, *[get() for get in pdo.getters])
+            self.stats.tpdos_sent += 1
+            if self._submit_replacing is not None:
+                msg = can.Message(arbitration_id=pdo.cob_id, data=payload, is_extended_id=False)
+                if self._submit_replacing(msg, self.sync_response_delay_s):
+                    self.stats.tpdos_overwritten += 1
+            elif self.network is not None:
+                self.network.send_message(pdo.cob_id, payload)
+
+    # ---- the 1 ms amplifier tick -------------------------------------------------------
+    def advance_to(self, t_s: float) -> None:
+        """Run the regulator ticks due up to time ``t_s`` (seconds, bus clock)."""
+        if self._t0 is None:
+            self._t0 = t_s
+            return
+        due = int((t_s - self._t0) / EPOS_SAMPLE_PERIOD_S) - self._ticks
+        if due <= 0:
+            return
+        if not self.enabled and self._sample.velocity_rpm == 0 and due > 2:
+            self._ticks += due - 2  # a disabled motor at rest: skip to the last two ticks
+            due = 2
+        for _ in range(due):
+            self._tick()
+        self._ticks += due
+
+    def _tick(self) -> None:
+        mode = self.mode
+        enabled = self.enabled
+        lo = self._stored(int(Obj.SOFTWARE_POSITION_LIMIT), 1)
+        hi = self._stored(int(Obj.SOFTWARE_POSITION_LIMIT), 2)
+        prev_demand = self._demand_qc
+        velocity = 0.0
+        if self.state == DriveState.QUICK_STOP_ACTIVE:
+            self._demand_qc = float(self._sample.position_qc)
+            if self._sample.velocity_rpm == 0:
+                self.state = DriveState.SWITCH_ON_DISABLED
+                enabled = False
+        elif mode == AmplifierMode.POSITION:
+            self._demand_qc = float(min(max(self._position_setting_qc, lo), hi))
+        elif mode == AmplifierMode.PROFILE_POSITION:
+            self._profile_step(float(min(max(self._target_position_qc, lo), hi)))
+        elif mode == AmplifierMode.VELOCITY:
+            velocity = float(self._velocity_setting_rpm)
+        elif mode == AmplifierMode.PROFILE_VELOCITY:
+            velocity = self._ramp_velocity(float(self._target_velocity_rpm))
+        rate_rpm = (self._demand_qc - prev_demand) / EPOS_SAMPLE_PERIOD_S * 60.0 \
+            / QUADCOUNTS_PER_TURN
+        limit = self._stored(int(Obj.MOTOR_DATA), 2) or 10_000
+        key = (enabled, mode, self._demand_qc, velocity, self._current_setting_ma, rate_rpm,
+               self.gains, limit)
+        if key != self._demand_key:  # an unchanged demand is passed as the same object
+            self._demand_key = key
+            self._demand = AmplifierDemand(
+                enabled=enabled, mode=mode, position_qc=self._demand_qc,
+                velocity_rpm=velocity, current_ma=float(self._current_setting_ma),
+                velocity_feedforward_rpm=rate_rpm, gains=self.gains, current_limit_ma=limit)
+        self._sample = self.backend.step(self._demand)
+        if enabled and mode in POSITION_MODES:
+            self._following_error_qc = self._demand_qc - self._sample.position_qc
+            if abs(self._following_error_qc) > self._stored(int(Obj.MAX_FOLLOWING_ERROR)):
+                self.fault(EmcyCode.FOLLOWING_ERROR)
+        elif not enabled:
+            self._demand_qc = float(self._sample.position_qc)
+
+    def _profile_step(self, target_qc: float) -> None:
+        """Trapezoidal profile generator (firmware 9.2.1), one 1 ms step towards target."""
+        if not self._setpoint_ack and self._controlword & 0x10 == 0 and \
+                self._profile_velocity_rpm == 0.0:
+            pass  # no new set-point yet: keep moving to the last accepted target
+        qc_per_rpm_tick = QUADCOUNTS_PER_TURN / 60.0 * EPOS_SAMPLE_PERIOD_S
+        v_max = float(self._stored(int(Obj.PROFILE_VELOCITY))) * qc_per_rpm_tick
+        a = float(self._stored(int(Obj.PROFILE_ACCELERATION))) * qc_per_rpm_tick \
+            * EPOS_SAMPLE_PERIOD_S
+        d = float(self._stored(int(Obj.PROFILE_DECELERATION))) * qc_per_rpm_tick \
+            * EPOS_SAMPLE_PERIOD_S
+        v = self._profile_velocity_rpm * qc_per_rpm_tick  # qc per tick
+        remaining = target_qc - self._demand_qc
+        stop_distance = v * v / (2 * d) if d > 0 else 0.0
+        direction = math.copysign(1.0, remaining) if remaining else 0.0
+        if abs(remaining) <= max(abs(v), 0.5) and abs(v) <= d:
+            self._demand_qc = target_qc
+            v = 0.0
+        elif direction * v >= 0 and abs(remaining) > stop_distance:
+            v = direction * min(abs(v) + a, v_max)
+        else:
+            v = v - math.copysign(min(abs(v), d), v)
+        self._demand_qc += v
+        self._profile_velocity_rpm = v / qc_per_rpm_tick
+
+    def _ramp_velocity(self, target_rpm: float) -> float:
+        a = float(self._stored(int(Obj.PROFILE_ACCELERATION))) * EPOS_SAMPLE_PERIOD_S
+        v = self._profile_velocity_rpm
+        v += max(-a, min(a, target_rpm - v))
+        self._profile_velocity_rpm = v
+        return v
+
+
+class EmulatedBusNodes:
+    """All emulated amplifiers of one bus on one ``canopen`` network.
+
+    ``bus`` is any python-can bus.  On a :class:`~aaubot.platform.can.simbus.SimCanEndpoint`
+    frames are handled synchronously in bus time, each node arbitrating with its own
+    transmit queue; on any other bus (e.g. python-can ``virtual``) a ``can.Notifier``
+    thread feeds the network."""
+
+    def __init__(self, bus: can.BusABC, emulators: list[EposEmulator]):
+        from aaubot.platform.can.simbus import SimCanEndpoint
+
+        self.bus = bus
+        self.network = canopen.Network(bus)
+        self.emulators = {e.node_id: e for e in emulators}
+        self._notifier: can.Notifier | None = None
+        replacing = None
+        if isinstance(bus, SimCanEndpoint):
+            bus.add_listener(lambda m: self.network.notify(m.arbitration_id, m.data,
+                                                           m.timestamp))
+            replacing = bus.submit_replacing
+        else:
+            self._notifier = can.Notifier(bus, self.network.listeners, 0.1)
+        for e in emulators:
+            e.attach(self.network, replacing)
+
+    def unplug(self, node_id: int) -> None:
+        """Disconnect one amplifier mid-run (its cable pulled)."""
+        self.emulators[node_id].detach()
+
+    def close(self) -> None:
+        for e in self.emulators.values():
+            e.detach()
+        if self._notifier is not None:
+            self._notifier.stop(1.0)
+
+
+def node_transmitter(msg: can.Message) -> str:
+    """Which emulated node sends ``msg``: the node-ID bits of its COB-ID."""
+    return f"node{msg.arbitration_id & 0x7F}"
+
+
+__all__ = ["AmplifierDemand", "EmulatedBusNodes", "EposEmulator", "MotorBackend",
+           "MotorSample", "PositionRegulatorGains", "SimpleMotorBackend", "node_transmitter"]

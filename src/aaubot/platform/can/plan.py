@@ -1,0 +1,354 @@
+"""The PDO plan: which frames cross each bus every cycle (seed App. J, Tables J.1-J.7, K.1).
+
+One cycle on each of the five buses (seed 3.2.4, Fig. 4.9):
+
+1. SYNC (COB-ID 0x080, 0 bytes, Table J.6) from the on-board computer;
+2. every amplifier answers with its TxPDOs (Table J.7), all mapped for transmission type 1
+   (synchronous, every SYNC):
+
+   ===========  ======================================  ==========
+   COB-ID       content                                 bytes
+   ===========  ======================================  ==========
+   0x180+node   velocity (rpm, I32), position (qc, I32)      8
+   0x280+node   velocity (I32), current (mA, I16), pot (mV, I16)  8
+   0x380+node   position (I32), current (I16), pot (I16)      8
+   ===========  ======================================  ==========
+
+3. the command RxPDOs of the active mode (Tables J.1 velocity 0x201-0x20A, J.2 position
+   0x301-0x30A, J.3 current 0x401-0x405): one frame carries the set-points of up to two
+   (four for current) joints, and both amplifiers of a dual-motor joint map the same bytes;
+4. the control word, COB-ID 0x501, 2 bytes, heard by all amplifiers (Table J.4).
+
+The seed's Table J.7 sends all three TxPDOs of every node on every SYNC (``seed`` plan);
+every measurement is then carried twice.  The ``all`` plan keeps every measurement but
+drops the redundant 0x380+node frame; ``position_velocity`` switches current and
+potentiometer off (the seed's Simulink source block could switch each measurement off,
+seed 4.2, Fig. 4.3).
+
+Byte offsets inside a shared command frame: the EPOS has no dummy mapping
+(``DummyUsage`` all 0 in the EDS), so an amplifier skips the bytes of the other amplifier
+by mapping harmless objects first: 0x2081 home position (4 bytes) and 0x2080 homing current
+threshold (2 bytes), used only in homing mode (deviation C3).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from enum import Enum
+from functools import cached_property
+
+from aaubot.platform.can.od import COB_SYNC, Obj
+from aaubot.platform.can.timing import BITRATE_BPS, FrameBudget
+from aaubot.robot.joints import Joint
+from aaubot.robot.wiring import MOTORS_BY_INDEX, N_CAN_BUSES, MotorSlot, motors_of_joint
+from aaubot.robotio.interface import AmplifierMode
+
+BUSES: tuple[int, ...] = tuple(range(1, N_CAN_BUSES + 1))
+"""CAN bus numbers 1..5 (seed Table K.1)."""
+
+COB_CONTROLWORD = 0x501
+"""Control word RxPDO heard by every amplifier (seed Table J.4)."""
+
+
+class Measurement(Enum):
+    """What an EPOS can report (seed 4.2: current, relative angle, absolute angle, velocity)."""
+
+    VELOCITY = "velocity"  # 0x606C, I32, motor rpm
+    POSITION = "position"  # 0x6064, I32, motor quadcounts (relative, encoder)
+    CURRENT = "current"  # 0x6078, I16, motor mA
+    ABSOLUTE = "absolute"  # 0x207C.1, I16, potentiometer voltage mV (10-bit ADC)
+
+    @property
+    def mapping(self) -> tuple[int, int, int]:
+        """(index, subindex, bits) of the object carrying this measurement."""
+        return _MEASUREMENT_OBJECT[self]
+
+
+_MEASUREMENT_OBJECT = {
+    Measurement.VELOCITY: (int(Obj.VELOCITY_ACTUAL), 0, 32),
+    Measurement.POSITION: (int(Obj.POSITION_ACTUAL), 0, 32),
+    Measurement.CURRENT: (int(Obj.CURRENT_ACTUAL), 0, 16),
+    Measurement.ABSOLUTE: (int(Obj.ANALOG_INPUTS), 1, 16),
+}
+
+
+class TxPdo(Enum):
+    """The three TxPDO layouts of seed Table J.7 (value: PDO number 1..3 = COB base / 0x100)."""
+
+    TX1 = 1
+    TX2 = 2
+    TX3 = 3
+
+    @property
+    def cob_base(self) -> int:
+        return 0x80 + 0x100 * self.value
+
+    @property
+    def fields(self) -> tuple[Measurement, ...]:
+        return _TX_FIELDS[self]
+
+    @property
+    def dlc(self) -> int:
+        return sum(m.mapping[2] for m in self.fields) // 8
+
+    def cob_id(self, node_id: int) -> int:
+        return self.cob_base + node_id
+
+
+_TX_FIELDS = {
+    TxPdo.TX1: (Measurement.VELOCITY, Measurement.POSITION),
+    TxPdo.TX2: (Measurement.VELOCITY, Measurement.CURRENT, Measurement.ABSOLUTE),
+    TxPdo.TX3: (Measurement.POSITION, Measurement.CURRENT, Measurement.ABSOLUTE),
+}
+
+# Tables J.1 (velocity, 4-byte set-points), J.2 (position, 4 bytes), J.3 (current, 2 bytes):
+# (frame number, joints in byte order).  COB-ID = mode base + frame number.
+_VELOCITY_POSITION_FRAMES: tuple[tuple[int, tuple[Joint, ...]], ...] = (
+    (0x01, (Joint.RIGHT_ANKLE_ROLL, Joint.RIGHT_ANKLE_PITCH)),
+    (0x02, (Joint.RIGHT_KNEE_PITCH,)),
+    (0x03, (Joint.RIGHT_HIP_ROLL, Joint.RIGHT_HIP_PITCH)),
+    (0x04, (Joint.RIGHT_HIP_YAW, Joint.RIGHT_SHOULDER_PITCH)),
+    (0x05, (Joint.LEFT_HIP_YAW, Joint.LEFT_HIP_PITCH)),
+    (0x06, (Joint.LEFT_HIP_ROLL, Joint.LEFT_SHOULDER_PITCH)),
+    (0x07, (Joint.LEFT_KNEE_PITCH, Joint.LEFT_ANKLE_PITCH)),
+    (0x08, (Joint.LEFT_ANKLE_ROLL,)),
+    (0x09, (Joint.WAIST_YAW, Joint.WAIST_ROLL)),
+    (0x0A, (Joint.WAIST_PITCH,)),
+)
+_CURRENT_FRAMES: tuple[tuple[int, tuple[Joint, ...]], ...] = (
+    (0x01, (Joint.RIGHT_ANKLE_ROLL, Joint.RIGHT_ANKLE_PITCH, Joint.RIGHT_KNEE_PITCH)),
+    (0x02, (Joint.RIGHT_HIP_ROLL, Joint.RIGHT_HIP_PITCH, Joint.RIGHT_HIP_YAW,
+            Joint.RIGHT_SHOULDER_PITCH)),
+    (0x03, (Joint.LEFT_HIP_YAW, Joint.LEFT_HIP_PITCH, Joint.LEFT_HIP_ROLL,
+            Joint.LEFT_SHOULDER_PITCH)),
+    (0x04, (Joint.LEFT_KNEE_PITCH, Joint.LEFT_ANKLE_PITCH, Joint.LEFT_ANKLE_ROLL)),
+    (0x05, (Joint.WAIST_YAW, Joint.WAIST_ROLL, Joint.WAIST_PITCH)),
+)
+
+COMMAND_MODES = (AmplifierMode.POSITION, AmplifierMode.VELOCITY, AmplifierMode.CURRENT,
+                 AmplifierMode.PROFILE_POSITION)
+"""Modes the plan can command (Tables J.1-J.3); profile position reuses the J.2 frames."""
+
+_MODE_FRAMES = {
+    AmplifierMode.VELOCITY: (0x200, _VELOCITY_POSITION_FRAMES, Obj.VELOCITY_MODE_SETTING, 32),
+    AmplifierMode.POSITION: (0x300, _VELOCITY_POSITION_FRAMES, Obj.POSITION_MODE_SETTING, 32),
+    AmplifierMode.PROFILE_POSITION: (0x300, _VELOCITY_POSITION_FRAMES, Obj.TARGET_POSITION, 32),
+    AmplifierMode.CURRENT: (0x400, _CURRENT_FRAMES, Obj.CURRENT_MODE_SETTING, 16),
+}
+
+_FILLERS = {  # bytes to skip -> harmless homing-only objects (C3)
+    0: (),
+    2: ((int(Obj.HOMING_CURRENT_THRESHOLD), 0, 16),),
+    4: ((int(Obj.HOME_POSITION), 0, 32),),
+    6: ((int(Obj.HOME_POSITION), 0, 32), (int(Obj.HOMING_CURRENT_THRESHOLD), 0, 16)),
+}
+
+
+@dataclass(frozen=True)
+class CommandFrame:
+    """One command RxPDO: COB-ID, bus, the joints whose set-points it carries in byte order,
+    and the set-point size in bytes (4 for position/velocity, 2 for current)."""
+
+    cob_id: int
+    bus: int
+    joints: tuple[Joint, ...]
+    slot_bytes: int
+
+    @property
+    def dlc(self) -> int:
+        return self.slot_bytes * len(self.joints)
+
+    def offset_of(self, joint: Joint) -> int:
+        return self.joints.index(joint) * self.slot_bytes
+
+    @property
+    def motors(self) -> tuple[MotorSlot, ...]:
+        return tuple(m for j in self.joints for m in motors_of_joint(j))
+
+
+@dataclass(frozen=True)
+class PdoMapping:
+    """One PDO of one node: number 1..4, COB-ID, mapped (index, subindex, bits), enabled."""
+
+    number: int
+    cob_id: int
+    entries: tuple[tuple[int, int, int], ...]
+    enabled: bool = True
+
+    @property
+    def dlc(self) -> int:
+        return sum(bits for _, _, bits in self.entries) // 8
+
+
+@dataclass(frozen=True)
+class BusBudget:
+    """Frames and bits one bus carries per cycle (seed eq. 3.1, bit-level)."""
+
+    bus: int
+    frames_per_cycle: int
+    bits_per_cycle_nominal: int  # without stuffing
+    bits_per_cycle_worst: int  # worst-case stuffing
+    period_s: float
+    bitrate_bps: int = BITRATE_BPS
+
+    @property
+    def bus_time_worst_s(self) -> float:
+        return self.bits_per_cycle_worst / self.bitrate_bps
+
+    @property
+    def occupancy_fraction(self) -> float:
+        """Worst-case busy time / cycle period."""
+        return self.bus_time_worst_s / self.period_s
+
+    def to_json(self) -> dict:
+        return {"bus": self.bus, "frames_per_cycle": self.frames_per_cycle,
+                "bits_per_cycle_nominal": self.bits_per_cycle_nominal,
+                "bits_per_cycle_worst": self.bits_per_cycle_worst,
+                "bus_time_worst_ms": round(self.bus_time_worst_s * 1e3, 6),
+                "occupancy_fraction": round(self.occupancy_fraction, 6)}
+
+
+def tx_pdos_for(measurements: frozenset[Measurement] | set[Measurement]) -> tuple[TxPdo, ...]:
+    """The fewest Table J.7 TxPDOs that carry every requested measurement (J.7 order)."""
+    wanted = frozenset(measurements)
+    for n in range(len(TxPdo) + 1):
+        for combo in itertools.combinations(TxPdo, n):
+            if wanted <= {f for tx in combo for f in tx.fields}:
+                return combo
+    raise AssertionError("Table J.7 carries every measurement")
+
+
+@dataclass(frozen=True)
+class PdoPlan:
+    """The cyclic traffic of all five buses for one command mode and one TxPDO selection."""
+
+    mode: AmplifierMode = AmplifierMode.POSITION
+    tx_pdos: tuple[TxPdo, ...] = (TxPdo.TX1, TxPdo.TX2, TxPdo.TX3)
+    name: str = "seed"
+
+    def __post_init__(self) -> None:
+        if self.mode not in COMMAND_MODES:
+            raise ValueError(f"PDO plan mode must be one of "
+                             f"{[m.name.lower() for m in COMMAND_MODES]}, got {self.mode!r}")
+        if len(set(self.tx_pdos)) != len(self.tx_pdos):
+            raise ValueError("PDO plan lists a TxPDO twice")
+        for frame in self.command_frames:
+            buses = {m.can_bus for m in frame.motors}
+            if buses != {frame.bus}:
+                raise AssertionError(f"frame {frame.cob_id:#x} spans buses {buses}")
+
+    # ---- presets -------------------------------------------------------------------------
+    @classmethod
+    def preset(cls, name: str, mode: AmplifierMode = AmplifierMode.POSITION) -> PdoPlan:
+        """``seed`` (all three J.7 TxPDOs), ``all`` (every measurement once: 0x180+0x280),
+        ``position_velocity`` (0x180 only: current and potentiometer switched off)."""
+        try:
+            tx = PRESETS[name]
+        except KeyError:
+            from aaubot.errors import ConfigError
+
+            raise ConfigError(f"unknown PDO plan {name!r}; plans: {', '.join(PRESETS)}") \
+                from None
+        return cls(mode, tx, name)
+
+    @classmethod
+    def for_measurements(cls, measurements: set[Measurement],
+                         mode: AmplifierMode = AmplifierMode.POSITION) -> PdoPlan:
+        names = "+".join(sorted(m.value for m in measurements)) or "none"
+        return cls(mode, tx_pdos_for(measurements), names)
+
+    # ---- contents ------------------------------------------------------------------------
+    @property
+    def measurements(self) -> frozenset[Measurement]:
+        return frozenset(f for tx in self.tx_pdos for f in tx.fields)
+
+    @cached_property
+    def command_frames(self) -> tuple[CommandFrame, ...]:
+        base, frames, _, bits = _MODE_FRAMES[self.mode]
+        out = []
+        for number, joints in frames:
+            bus = motors_of_joint(joints[0])[0].can_bus
+            out.append(CommandFrame(base + number, bus, joints, bits // 8))
+        return tuple(out)
+
+    @property
+    def setpoint_object(self) -> tuple[int, int, int]:
+        _, _, obj, bits = _MODE_FRAMES[self.mode]
+        return (int(obj), 0, bits)
+
+    @property
+    def controlwords_per_cycle(self) -> int:
+        """1; 2 in profile position mode (new set-point bit 4 needs a rising edge each
+        cycle: 0x002F then 0x003F; deviation C4)."""
+        return 2 if self.mode is AmplifierMode.PROFILE_POSITION else 1
+
+    def command_frame_of(self, joint: Joint) -> CommandFrame:
+        for frame in self.command_frames:
+            if joint in frame.joints:
+                return frame
+        raise KeyError(f"{joint.joint_name} has no command frame")
+
+    def rx_mappings(self, motor: MotorSlot) -> tuple[PdoMapping, ...]:
+        """RxPDO1 = this motor's command slot (fillers first, C3); RxPDO2 = control word."""
+        frame = self.command_frame_of(motor.joint)
+        entries = _FILLERS[frame.offset_of(motor.joint)] + (self.setpoint_object,)
+        return (PdoMapping(1, frame.cob_id, entries),
+                PdoMapping(2, COB_CONTROLWORD, ((int(Obj.CONTROLWORD), 0, 16),)))
+
+    def tx_mappings(self, motor: MotorSlot) -> tuple[PdoMapping, ...]:
+        """TxPDO1..3 of Table J.7; the ones not in this plan are mapped but disabled."""
+        return tuple(PdoMapping(tx.value, tx.cob_id(motor.node_id),
+                                tuple(f.mapping for f in tx.fields), tx in self.tx_pdos)
+                     for tx in TxPdo)
+
+    def motors_on_bus(self, bus: int) -> tuple[MotorSlot, ...]:
+        return tuple(m for m in MOTORS_BY_INDEX if m.can_bus == bus)
+
+    def cycle_frames(self, bus: int) -> tuple[FrameBudget, ...]:
+        """The frames of one cycle on ``bus`` in the order they are queued."""
+        if bus not in BUSES:
+            raise ValueError(f"bus must be one of {BUSES}, got {bus}")
+        frames = [FrameBudget.of(COB_SYNC, 0)]
+        for m in self.motors_on_bus(bus):
+            frames += [FrameBudget.of(tx.cob_id(m.node_id), tx.dlc) for tx in self.tx_pdos]
+        frames += [FrameBudget.of(f.cob_id, f.dlc) for f in self.command_frames if f.bus == bus]
+        frames += [FrameBudget.of(COB_CONTROLWORD, 2)] * self.controlwords_per_cycle
+        return tuple(frames)
+
+    def budget(self, rate_hz: float, bitrate_bps: int = BITRATE_BPS) -> tuple[BusBudget, ...]:
+        """Per-bus worst-case bits per cycle at ``rate_hz`` (seed eq. 3.1, exact frames)."""
+        if not rate_hz > 0:
+            raise ValueError(f"rate must be > 0 Hz, got {rate_hz}")
+        out = []
+        for bus in BUSES:
+            frames = self.cycle_frames(bus)
+            out.append(BusBudget(bus, len(frames), sum(f.nominal_bits for f in frames),
+                                 sum(f.worst_bits for f in frames), 1.0 / rate_hz, bitrate_bps))
+        return tuple(out)
+
+    def max_rate_hz(self, bitrate_bps: int = BITRATE_BPS) -> float:
+        """Highest cycle rate at which the busiest bus carries its worst-case cycle:
+        bitrate / max_bus(bits_per_cycle_worst)."""
+        worst = max(sum(f.worst_bits for f in self.cycle_frames(b)) for b in BUSES)
+        return bitrate_bps / worst
+
+    def describe(self) -> dict:
+        return {"name": self.name, "mode": self.mode.name.lower(),
+                "tx_pdos": [f"0x{tx.cob_base:03X}+node" for tx in self.tx_pdos],
+                "measurements": sorted(m.value for m in self.measurements),
+                "switched_off": sorted(m.value for m in Measurement
+                                       if m not in self.measurements),
+                "command_frames": [f"0x{f.cob_id:03X}" for f in self.command_frames],
+                "controlwords_per_cycle": self.controlwords_per_cycle}
+
+
+PRESETS: dict[str, tuple[TxPdo, ...]] = {
+    "seed": (TxPdo.TX1, TxPdo.TX2, TxPdo.TX3),
+    "all": (TxPdo.TX1, TxPdo.TX2),
+    "position_velocity": (TxPdo.TX1,),
+}
+
+
+__all__ = ["BUSES", "COB_CONTROLWORD", "BusBudget", "CommandFrame", "Measurement", "PRESETS",
+           "PdoMapping", "PdoPlan", "TxPdo", "tx_pdos_for"]

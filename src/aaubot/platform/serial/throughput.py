@@ -93,6 +93,8 @@ def measure_fts_streams(n_amplifiers: int = 6, duration_s: float = 3.0,
         at_end = [d.samples for d in drivers]
         trips = [d.watchdog_trips for d in drivers]
         elapsed = time.monotonic() - t_start
+        for d in drivers:   # the drain after the freeze is no fault: no watchdog reports
+            d.watchdog_timeout_s = 0.99 * d.give_up_after_s
         parent.send("freeze")
         sent = parent.recv()
         time.sleep(0.2)                # drain what is still in the pipes

@@ -1,0 +1,130 @@
+"""`aaubot gait plan|sweep|presets`: plan a gait, search for the most stable one."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from aaubot.cli import print_json
+from aaubot.gait.params import SCHEMA, load_preset, parse_assignments, preset_names
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from aaubot.gait.plan import plan_full
+    from aaubot.gait.plots import plot_gait
+
+    params = load_preset(args.preset, parse_assignments(args.set))
+    planned = plan_full(params, steps=args.steps, with_energy=not args.no_energy)
+    out = Path(args.output)
+    planned.trajectory.to_csv(out)
+    plots = [] if args.no_plots else plot_gait(planned, out.with_suffix(""))
+    doc = planned.summary()
+    doc["trajectory_file"] = str(out)
+    doc["meta_file"] = str(out.with_suffix(".meta.json"))
+    doc["plots"] = [str(p) for p in plots]
+    doc["parameters"] = params.to_json()
+    if args.json:
+        print_json(doc)
+    else:
+        print(f"{doc['preset']} ({doc['method']}): {doc['duration_s']:.2f} s, "
+              f"{doc['samples']} samples, {doc['speed_m_s']:.4g} m/s")
+        print(f"  stability margin ({doc['scored_point']}) "
+              f"{1000 * doc['stability_margin_m']:.2f} mm, index {doc['stability_index']} "
+              f"(lower bound {1000 * doc['stability_lower_bound_m']:.0f} mm)")
+        if doc["energy_j"] is not None:
+            print(f"  energy {doc['energy_j']:.1f} J")
+        print(f"  feasible: {doc['feasible']}" + (
+            f" ({doc['infeasible_because']})" if not doc["feasible"] else ""))
+        print(f"  wrote {out}, {doc['meta_file']}" + (f" and {len(plots)} plots"
+                                                      if plots else ""))
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from aaubot.gait.sweep import run_sweep
+
+    params = load_preset(args.preset, parse_assignments(args.set))
+    ranges = parse_assignments(args.range)
+    result = run_sweep(params, args.candidates, Path(args.output), jobs=args.jobs,
+                       seed=args.seed, ranges=ranges or None, steps=args.steps,
+                       progress=not args.quiet, resume=args.resume,
+                       energy_top=args.energy_top)
+    if args.json:
+        print_json(result)
+    else:
+        print(f"evaluated {result['evaluated']} candidates in {result['seconds']:.1f} s, "
+              f"{result['feasible']} feasible")
+        best = result["best"]
+        if best is None:
+            print("  no feasible candidate")
+        else:
+            print(f"  best: margin {1000 * best['stability_margin_m']:.2f} mm, index "
+                  f"{best['stability_index']}, energy {best['energy_j']} J")
+            print(f"  parameters: {best['parameters']}")
+            print(f"  trajectory: {best['trajectory_file']}")
+    return 0
+
+
+def _presets(args: argparse.Namespace) -> int:
+    rows = []
+    for name in preset_names():
+        p = load_preset(name)
+        rows.append({"name": name, "method": p.method, "speed_m_s": p.speed_m_s,
+                     "step_time_s": p.step_time_s, "sweep": p.sweep_ranges})
+    schema = [{"name": s.name, "low": s.low, "high": s.high, "unit": s.unit,
+               "meaning": s.meaning, "source": s.source} for s in SCHEMA.values()]
+    if args.json:
+        print_json({"presets": rows, "parameters": schema})
+    else:
+        for r in rows:
+            print(f"{r['name']:<14} {r['method']:<13} {r['speed_m_s']:.4g} m/s, "
+                  f"T_step {r['step_time_s']:.3g} s")
+        print("parameters (name [low, high] unit: meaning):")
+        for s in schema:
+            print(f"  {s['name']} [{s['low']:g}, {s['high']:g}] {s['unit']}: {s['meaning']}")
+    return 0
+
+
+def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    gait = groups["gait"]
+    p = gait.add_parser("plan", help="plan a gait: joint trajectory CSV and its plots",
+                        description="Plan a gait from a preset: start, N steps, stop; write "
+                                    "the joint trajectory (CSV, world frame of the start "
+                                    "pose) and the seed's Fig. 6.6-6.11 as PNGs.")
+    p.add_argument("--preset", default="static",
+                   help="preset name (see `aaubot gait presets`) or a .toml path")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a parameter (SI units or _deg as named); repeatable")
+    p.add_argument("--steps", type=int, default=2, help="full steps between start and stop")
+    p.add_argument("-o", "--output", required=True, help="trajectory CSV to write")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-energy", action="store_true", help="skip the inverse dynamics")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_plan)
+
+    p = gait.add_parser("sweep", help="search candidates for the most stable feasible gait",
+                        description="Sample N candidates over the preset's [sweep] ranges "
+                                    "(seeded), score them vectorised and in parallel, rank "
+                                    "feasible ones by margin, index, energy (seed 6.4).")
+    p.add_argument("--preset", default="static")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a fixed parameter; repeatable")
+    p.add_argument("--range", action="append", metavar="NAME=LOW:HIGH",
+                   help="override or add a sweep range; repeatable")
+    p.add_argument("--candidates", type=int, required=True)
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the candidates")
+    p.add_argument("--steps", type=int, default=2, help="full steps per candidate plan")
+    p.add_argument("--energy-top", type=int, default=50,
+                   help="inverse dynamics for this many leading candidates (energy ranks "
+                        "ties of margin and index)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted sweep in the output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("-o", "--output", required=True, help="directory for ranking and best")
+    p.set_defaults(func=_sweep)
+
+    p = gait.add_parser("presets", help="list gait presets and parameters")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_presets)

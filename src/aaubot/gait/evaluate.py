@@ -1,0 +1,332 @@
+"""Score sampled gait plans for C candidates at once: IK, GCoM, ZMP, margins, feasibility.
+
+Pipeline (all vectorised over the N samples and C candidates, chunked to bound memory):
+
+1. closed-form IK (seed 5.7) of every sample -> q (N, C, 19), reachability;
+2. vectorised FK of the commanded pelvis pose -> link CoMs, GCoM (eq. 2.1);
+3. ZMP from the motion (eq. 2.7-2.8 with the rotational terms), second-order finite
+   differences in time;
+4. the support polygon of every phase segment (eq. 6.1-6.3, toe plates per ``with_toes``)
+   and the signed stability margin of the scored point (GCoM for the static gait, ZMP for
+   the dynamic gaits) at every sample; the stability index (eq. 6.4) with a lower bound;
+5. hard feasibility: IK reachable, Table 5.3 joint limits and Table 5.2 velocity limits at
+   every sample, feet above the ground and clear of each other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aaubot.gait.task import TaskPlan, TaskSamples
+from aaubot.kinematics.batch import BatchKinematics
+from aaubot.kinematics.ik import IKStatus, InverseKinematics
+from aaubot.kinematics.support import support_polygon
+from aaubot.kinematics.zmp import zmp_from_links
+from aaubot.robot.description import default_description
+
+LIMIT_TOLERANCE_RAD = 1e-9
+"""Slack on Table 5.3 for values on a limit up to rounding (as the IK's)."""
+FEET_CLEARANCE_M = 0.01
+"""Minimum lateral gap between the foot plates while they overlap in x (G6)."""
+GROUND_TOLERANCE_M = 1e-4
+"""How far a foot corner may dip below the ground plane (rounding of the rolling foot)."""
+MAX_POSES_PER_CHUNK = 40_000
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-sample arrays (N, C, ...) and per-candidate scores (C,)."""
+
+    time_s: np.ndarray
+    phase_index: np.ndarray
+    q_rad: np.ndarray  # (N, C, 19)
+    qd_rad_s: np.ndarray  # (N, C, 19)
+    ik_status: np.ndarray  # (N, C)
+    com_m: np.ndarray  # (N, C, 3)
+    zmp_m: np.ndarray  # (N, C, 2)
+    margin_m: np.ndarray  # (N, C) of the scored point
+    gcom_margin_m: np.ndarray
+    zmp_margin_m: np.ndarray
+    polygons: list  # [segment][candidate] -> (K, 2)
+    scored_point: str  # "gcom" | "zmp"
+    lower_bound_m: float
+    # per candidate
+    ik_ok: np.ndarray
+    joint_limits_ok: np.ndarray
+    velocity_limits_ok: np.ndarray
+    ground_ok: np.ndarray
+    feet_clear_ok: np.ndarray
+    joint_excess_rad: np.ndarray  # (C, 19) largest excess beyond a Table 5.3 limit (<=0: ok)
+    worst_limit_joint: np.ndarray  # seed joint number with the largest excess (0: none)
+    worst_limit_excess_rad: np.ndarray  # >0: by how much a limit is broken
+    worst_velocity_joint: np.ndarray
+    worst_velocity_ratio: np.ndarray  # max |qd| / vmax
+    stability_margin_m: np.ndarray
+    stability_index: np.ndarray
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return (self.ik_ok & self.joint_limits_ok & self.velocity_limits_ok & self.ground_ok
+                & self.feet_clear_ok)
+
+    @property
+    def gcom_m(self) -> np.ndarray:
+        return self.com_m[..., :2]
+
+    def reason(self, c: int, desc=None) -> str:
+        """Why candidate c is infeasible ('' if it is feasible)."""
+        desc = desc or default_description()
+        out = []
+        if not self.ik_ok[c]:
+            st = self.ik_status[:, c]
+            bad = st[(st != IKStatus.OK) & (st != IKStatus.JOINT_LIMIT)]
+            out.append(f"IK {IKStatus(int(bad[0])).name.lower()} at "
+                       f"t = {self.time_s[np.flatnonzero(st == bad[0])[0]]:.3f} s")
+        if not self.joint_limits_ok[c]:
+            bad = np.flatnonzero(self.joint_excess_rad[c] > LIMIT_TOLERANCE_RAD)
+            order = bad[np.argsort(-self.joint_excess_rad[c, bad])]
+            out.append("Table 5.3 limits broken: " + ", ".join(
+                f"joint {k + 1} ({desc.joint(k + 1).name}) by "
+                f"{np.degrees(self.joint_excess_rad[c, k]):.2f} deg" for k in order))
+        if not self.velocity_limits_ok[c]:
+            j = desc.joint(int(self.worst_velocity_joint[c]))
+            out.append(f"joint {j.number} ({j.name}) at {self.worst_velocity_ratio[c]:.2f} x "
+                       "its Table 5.2 velocity limit")
+        if not self.ground_ok[c]:
+            out.append("a foot goes below the ground")
+        if not self.feet_clear_ok[c]:
+            out.append(f"feet closer than {FEET_CLEARANCE_M} m laterally")
+        return "; ".join(out)
+
+
+def _angular_velocity(R: np.ndarray, time_s: np.ndarray) -> np.ndarray:
+    """omega with hat(omega) = Rdot R^T (world), central differences along axis 0."""
+    Rdot = np.gradient(R, time_s, axis=0)
+    W = Rdot @ np.swapaxes(R, -1, -2)
+    return 0.5 * np.stack([W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0],
+                           W[..., 1, 0] - W[..., 0, 1]], axis=-1)
+
+
+class Evaluator:
+    """Reusable IK + FK + scoring machinery for one robot description."""
+
+    def __init__(self, desc=None):
+        self.desc = desc or default_description()
+        self.ik = InverseKinematics(self.desc)
+        self.kin = BatchKinematics(self.desc)
+        self.lower = self.desc.lower_rad
+        self.upper = self.desc.upper_rad
+        self.vmax = self.desc.max_velocity_rad_s
+
+    # --- per-sample kinematics --------------------------------------------------------------
+    def solve(self, s: TaskSamples):
+        """q (N, C, 19), IK status (N, C), link CoMs/rotations (N, C, L, ...)."""
+        N, C = s.shape
+        flat = lambda a: a.reshape((N * C,) + a.shape[2:])  # noqa: E731
+        res = self.ik.solve(flat(s.pelvis_position_m), flat(s.pelvis_rotation),
+                            flat(s.sole_position_m["right"]), flat(s.foot_rotation["right"]),
+                            flat(s.sole_position_m["left"]), flat(s.foot_rotation["left"]),
+                            torso_rotation=flat(s.torso_rotation), arms_rad=flat(s.arms_rad),
+                            toes_rad=np.stack([flat(s.toe_rad["right"]),
+                                               flat(s.toe_rad["left"])], axis=1),
+                            check=False)
+        st = self.kin.evaluate(res.q_rad, flat(s.pelvis_position_m), flat(s.pelvis_rotation))
+        L = st.link_com_m.shape[1]
+        return (res.q_rad.reshape(N, C, -1), res.status.reshape(N, C),
+                st.link_com_m.reshape(N, C, L, 3), st.link_rotation.reshape(N, C, L, 3, 3),
+                st.com_m.reshape(N, C, 3))
+
+    def zmp(self, time_s, link_com, link_rot) -> np.ndarray:
+        """(N, C, 2) ZMP of eq. 2.7-2.8 (rotational terms) from sampled link motion."""
+        N, C, L = link_com.shape[:3]
+        vel = np.gradient(link_com, time_s, axis=0)
+        acc = np.gradient(vel, time_s, axis=0)
+        omega = _angular_velocity(link_rot, time_s)
+        omega_dot = np.gradient(omega, time_s, axis=0)
+        inertia = link_rot @ self.kin.inertia_local[None, None] @ np.swapaxes(link_rot, -1, -2)
+        f = lambda a: a.reshape((N * C,) + a.shape[2:])  # noqa: E731
+        z = zmp_from_links(self.kin.mass, f(link_com), f(acc), f(inertia), f(omega),
+                           f(omega_dot))
+        return z.reshape(N, C, 2)
+
+    # --- support polygons ---------------------------------------------------------------
+    def polygons(self, plan: TaskPlan, with_toes: bool) -> list[list[np.ndarray]]:
+        """[segment][candidate] CCW support polygon (K, 2), from the feet at mid-segment."""
+        out = []
+        cache: dict = {}
+        mids = np.array([0.5 * (sg.start_s + sg.end_s) for sg in plan.segments])
+        s_all = plan.sample(mids)
+        for i_seg, sg in enumerate(plan.segments):
+            s = _rows(s_all, i_seg)
+            row = []
+            for c in range(plan.n_candidates):
+                poses = {}
+                key = [sg.phase.value]
+                for side in ("right", "left"):
+                    p = s.sole_position_m[side][0, c]
+                    R = s.foot_rotation[side][0, c]
+                    poses[side] = (p, R)
+                    key += list(np.round(p, 9)) + list(np.round(R.ravel(), 9))
+                    key.append(round(float(s.toe_rad[side][0, c]), 9))
+                key = tuple(key)
+                if key not in cache:
+                    cache[key] = support_polygon(
+                        sg.phase, poses["right"], poses["left"],
+                        right_toe_rad=float(s.toe_rad["right"][0, c]),
+                        left_toe_rad=float(s.toe_rad["left"][0, c]),
+                        with_toes=with_toes, desc=self.desc)
+                row.append(cache[key])
+            out.append(row)
+        return out
+
+    def margins(self, plan, polygons, phase_index, points) -> np.ndarray:
+        """(N, C) signed margin of points (N, C, 2) to their segment's polygon (eq. 6.2 for
+        counter-clockwise vertices, vectorised over samples and candidates)."""
+        N, C = points.shape[:2]
+        out = np.full((N, C), np.nan)
+        for i in range(len(plan.segments)):
+            m = phase_index == i
+            if m.any():
+                out[m] = batch_margin(polygons[i], points[m])
+        return out
+
+    # --- whole evaluation -----------------------------------------------------------------
+    def evaluate(self, plan: TaskPlan, time_s: np.ndarray, scored_point: str = "gcom",
+                 lower_bound_m: float = 0.0, with_toes: bool = True,
+                 compute_zmp: bool | None = None) -> Evaluation:
+        """Score all candidates of ``plan`` at ``time_s``.  The ZMP (finite differences of
+        every link's motion, the costliest step) is computed when it is scored or when
+        ``compute_zmp``; otherwise it is left NaN."""
+        if scored_point not in ("gcom", "zmp"):
+            raise ValueError("scored_point must be 'gcom' or 'zmp'")
+        want_zmp = scored_point == "zmp" if compute_zmp is None else compute_zmp
+        t = np.asarray(time_s, dtype=float)
+        N, C = len(t), plan.n_candidates
+        per = max(1, MAX_POSES_PER_CHUNK // max(N, 1))
+        samples = plan.sample(t)
+        parts = []
+        for c0 in range(0, C, per):
+            cols = slice(c0, min(C, c0 + per))
+            parts.append(self._chunk(_columns(samples, cols), t, want_zmp))
+        cat = lambda k: np.concatenate([p[k] for p in parts], axis=1)  # noqa: E731
+        q, status, com, zmp, ground, gap = (cat(k) for k in ("q", "status", "com", "zmp",
+                                                             "ground", "gap"))
+        seg = plan.segment_of(t)
+        polys = self.polygons(plan, with_toes)
+        m_g = self.margins(plan, polys, seg, com[..., :2])
+        m_z = self.margins(plan, polys, seg, zmp) if want_zmp else np.full_like(m_g, np.nan)
+        margin = m_g if scored_point == "gcom" else m_z
+        qd = np.gradient(q, t, axis=0)
+        # joint limits (Table 5.3) and velocity limits (Table 5.2)
+        excess = np.maximum(self.lower - q, q - self.upper)  # (N, C, 19), >0 = violated
+        worst_exc = excess.max(axis=0)  # (C, 19)
+        worst_joint = worst_exc.argmax(axis=1)
+        worst_excess = worst_exc.max(axis=1)
+        ratio = (np.abs(qd) / self.vmax).max(axis=0)  # (C, 19)
+        reach = ~np.isin(status, [IKStatus.TOO_FAR, IKStatus.TOO_CLOSE, IKStatus.SINGULAR])
+        return Evaluation(
+            time_s=t, phase_index=seg, q_rad=q, qd_rad_s=qd, ik_status=status, com_m=com,
+            zmp_m=zmp, margin_m=margin, gcom_margin_m=m_g, zmp_margin_m=m_z, polygons=polys,
+            scored_point=scored_point, lower_bound_m=lower_bound_m,
+            ik_ok=reach.all(axis=0),
+            joint_limits_ok=worst_excess <= LIMIT_TOLERANCE_RAD,
+            velocity_limits_ok=ratio.max(axis=1) <= 1.0,
+            ground_ok=ground.min(axis=0) >= -GROUND_TOLERANCE_M,
+            feet_clear_ok=gap.min(axis=0) >= FEET_CLEARANCE_M,
+            joint_excess_rad=worst_exc,
+            worst_limit_joint=np.where(worst_excess > LIMIT_TOLERANCE_RAD, worst_joint + 1, 0),
+            worst_limit_excess_rad=worst_excess,
+            worst_velocity_joint=ratio.argmax(axis=1) + 1,
+            worst_velocity_ratio=ratio.max(axis=1),
+            stability_margin_m=margin.min(axis=0),
+            stability_index=(margin >= lower_bound_m).sum(axis=0),
+        )
+
+    def _chunk(self, s: TaskSamples, t: np.ndarray, want_zmp: bool) -> dict:
+        q, status, link_com, link_rot, com = self.solve(s)
+        zmp = self.zmp(t, link_com, link_rot) if want_zmp else np.full(com.shape[:2] + (2,),
+                                                                          np.nan)
+        return {"q": q, "status": status, "com": com, "zmp": zmp,
+                "ground": self._ground(s), "gap": self._feet_gap(s)}
+
+    def _ground(self, s: TaskSamples) -> np.ndarray:
+        """(N, C) lowest foot-plate corner height above the ground."""
+        f = self.desc.foot
+        heel = f.toe_joint_m[0] - f.heel_x_m
+        low = []
+        for side in ("right", "left"):
+            p = s.sole_position_m[side]
+            R = s.foot_rotation[side]
+            z_heel = p[..., 2] + (R @ np.array([-heel, 0.0, 0.0]))[..., 2]
+            toe_R = R @ _rot_y_batch(s.toe_rad[side])
+            z_tip = p[..., 2] + (toe_R @ np.array([f.toe_length_m, 0.0, 0.0]))[..., 2]
+            low.append(np.minimum(np.minimum(p[..., 2], z_heel), z_tip))
+        return np.minimum(*low)
+
+    def _feet_gap(self, s: TaskSamples) -> np.ndarray:
+        """(N, C) lateral gap between the foot plates where they overlap in x (else +inf)."""
+        f = self.desc.foot
+        heel = f.toe_joint_m[0] - f.heel_x_m
+        pr, pl = s.sole_position_m["right"], s.sole_position_m["left"]
+        overlap = (pr[..., 0] - heel <= pl[..., 0] + f.toe_length_m) & \
+                  (pl[..., 0] - heel <= pr[..., 0] + f.toe_length_m)
+        gap = (pl[..., 1] - pr[..., 1]) - f.sole_width_m
+        return np.where(overlap, gap, np.inf)
+
+
+def _rot_y_batch(a: np.ndarray) -> np.ndarray:
+    from aaubot.kinematics.rotations import rot_y
+
+    return rot_y(a)
+
+
+def batch_margin(polygons: list[np.ndarray], points: np.ndarray) -> np.ndarray:
+    """Signed margins (n, C) of points (n, C, 2) to C convex CCW polygons (seed eq. 6.2-6.3):
+    d_i = (v_i x (p - x_i))_z / |v_i|, minimum over the edges; positive inside.
+
+    Polygons of different vertex counts are padded with zero-length edges, which are
+    ignored (as :func:`aaubot.kinematics.support.stability_margin` does)."""
+    C = len(polygons)
+    K = max(len(p) for p in polygons)
+    V = np.empty((C, K, 2))
+    valid = np.zeros((C, K), dtype=bool)
+    for c, p in enumerate(polygons):
+        k = len(p)
+        V[c, :k] = p
+        V[c, k:] = p[0]
+        valid[c, :k] = True
+    edge = np.roll(V, -1, axis=1) - V
+    for c, p in enumerate(polygons):  # the closing edge of a padded polygon
+        edge[c, len(p) - 1] = p[0] - p[-1]
+    length = np.linalg.norm(edge, axis=-1)
+    valid &= length > 1e-12
+    inv = np.where(valid, 1.0 / np.where(valid, length, 1.0), 0.0)
+    rel = points[:, :, None, :] - V[None]  # (n, C, K, 2)
+    d = (edge[None, ..., 0] * rel[..., 1] - edge[None, ..., 1] * rel[..., 0]) * inv[None]
+    d = np.where(valid[None], d, np.inf)
+    return d.min(axis=-1)
+
+
+def _rows(s: TaskSamples, i: int) -> TaskSamples:
+    r = slice(i, i + 1)
+    return TaskSamples(
+        s.time_s[r], s.phase_index[r], {k: v[r] for k, v in s.sole_position_m.items()},
+        {k: v[r] for k, v in s.foot_rotation.items()}, {k: v[r] for k, v in s.toe_rad.items()},
+        s.waist_m[r], s.pelvis_position_m[r], s.pelvis_rotation[r], s.torso_rotation[r],
+        s.arms_rad[r], {k: v[r] for k, v in s.ankle_m.items()})
+
+
+def _columns(s: TaskSamples, cols: slice) -> TaskSamples:
+    d = {side: v[:, cols] for side, v in s.sole_position_m.items()}
+    return TaskSamples(
+        s.time_s, s.phase_index, d,
+        {k: v[:, cols] for k, v in s.foot_rotation.items()},
+        {k: v[:, cols] for k, v in s.toe_rad.items()},
+        s.waist_m[:, cols], s.pelvis_position_m[:, cols], s.pelvis_rotation[:, cols],
+        s.torso_rotation[:, cols], s.arms_rad[:, cols],
+        {k: v[:, cols] for k, v in s.ankle_m.items()})
+
+
+__all__ = ["Evaluation", "Evaluator", "FEET_CLEARANCE_M", "batch_margin"]

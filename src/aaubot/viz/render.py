@@ -1,0 +1,300 @@
+"""Headless offscreen rendering of the virtual robot to PNG and MP4.
+
+MuJoCo renders through EGL (``MUJOCO_GL=egl``; Mesa's ``libEGL``/``libgl1-mesa-dri``, which
+``scripts/bootstrap.sh`` installs); the GL context is created here directly, so rendering
+works whichever backend ``mujoco`` was imported with.  Each frame overlays, as MuJoCo scene
+user geoms:
+
+* the support polygon: convex hull (``scipy.spatial.ConvexHull``) of the bottom corners of
+  the contact boxes (sole and toe) of every foot that carries load, green lines on the floor;
+* the ZMP: CoP of the floor contact forces (ground truth), a red disc;
+* the CoM: a blue ball, with its ground projection (GCoM, seed 2.4) as a blue disc and a
+  thin line between them.
+
+Videos are written with ``imageio`` (ffmpeg, H.264).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aaubot.errors import ConfigError, DeviceError
+
+SUPPORT_RGBA = (0.1, 0.9, 0.2, 1.0)
+ZMP_RGBA = (0.95, 0.1, 0.1, 1.0)
+COM_RGBA = (0.1, 0.3, 0.95, 1.0)
+LOADED_FOOT_N = 5.0
+"""A foot belongs to the support polygon when the floor pushes it with more than this."""
+
+
+def _gl_context(width: int, height: int):
+    backend = os.environ.get("MUJOCO_GL", "egl").lower() or "egl"
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        else:
+            from mujoco.glfw import GLContext
+        ctx = GLContext(width, height)
+        ctx.make_current()
+        return ctx
+    except Exception as exc:  # noqa: BLE001 - any GL failure means: no rendering here
+        raise DeviceError(f"cannot create an offscreen OpenGL context with MUJOCO_GL="
+                          f"{backend} ({type(exc).__name__}: {exc}); install libegl1 "
+                          "libegl-mesa0 libgl1-mesa-dri (scripts/bootstrap.sh)") from exc
+
+
+class OffscreenRenderer:
+    """Renders one MuJoCo model to RGB arrays with the overlays of this module."""
+
+    def __init__(self, model, width: int = 640, height: int = 480):
+        import mujoco
+
+        if not (16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ConfigError(f"image size {width}x{height} px out of 16..4096")
+        self.mujoco = mujoco
+        self.model = model
+        self.width, self.height = width, height
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        self._ctx = _gl_context(width, height)
+        self.scene = mujoco.MjvScene(model, maxgeom=4000)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.distance = 2.6
+        self.camera.azimuth = 135.0
+        self.camera.elevation = -15.0
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[3] = 0  # the contact boxes have visual twins in group 1
+        self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.context)
+        self.viewport = mujoco.MjrRect(0, 0, width, height)
+        self._rgb = np.empty((height, width, 3), dtype=np.uint8)
+
+    def _add_geom(self, gtype, size, pos, rgba, mat=None) -> None:
+        mj = self.mujoco
+        if self.scene.ngeom >= self.scene.maxgeom:
+            return
+        g = self.scene.geoms[self.scene.ngeom]
+        mj.mjv_initGeom(g, gtype, np.asarray(size, dtype=float), np.asarray(pos, dtype=float),
+                        np.eye(3).ravel() if mat is None else mat, np.asarray(rgba, np.float32))
+        self.scene.ngeom += 1
+
+    def _add_line(self, a, b, width, rgba) -> None:
+        mj = self.mujoco
+        if self.scene.ngeom >= self.scene.maxgeom:
+            return
+        g = self.scene.geoms[self.scene.ngeom]
+        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                        np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(a, dtype=float),
+                         np.asarray(b, dtype=float))
+        self.scene.ngeom += 1
+
+    def render(self, data, overlay: Overlay | None = None,
+               lookat: np.ndarray | None = None) -> np.ndarray:
+        """One RGB frame (height, width, 3) of ``data`` with the overlay drawn."""
+        mj = self.mujoco
+        self._ctx.make_current()
+        if lookat is not None:
+            self.camera.lookat[:] = lookat
+        mj.mjv_updateScene(self.model, data, self.option, None, self.camera,
+                           mj.mjtCatBit.mjCAT_ALL, self.scene)
+        if overlay is not None:
+            z = 0.002  # just above the floor
+            hull = overlay.support_polygon_xy
+            if hull is not None and len(hull) >= 2:
+                for k in range(len(hull)):
+                    a, b = hull[k], hull[(k + 1) % len(hull)]
+                    self._add_line((a[0], a[1], z), (b[0], b[1], z), 0.006, SUPPORT_RGBA)
+            disc = mj.mjtGeom.mjGEOM_CYLINDER
+            if overlay.zmp_m is not None:
+                self._add_geom(disc, (0.035, 0.002, 0), (overlay.zmp_m[0], overlay.zmp_m[1],
+                                                         z + 0.002), ZMP_RGBA)
+            if overlay.com_m is not None:
+                c = overlay.com_m
+                self._add_geom(mj.mjtGeom.mjGEOM_SPHERE, (0.04, 0, 0), c, COM_RGBA)
+                self._add_geom(disc, (0.015, 0.002, 0), (c[0], c[1], z + 0.003), COM_RGBA)
+                self._add_line((c[0], c[1], z), c, 0.003, COM_RGBA)
+        mj.mjr_render(self.viewport, self.scene, self.context)
+        mj.mjr_readPixels(self._rgb, None, self.viewport, self.context)
+        return np.flipud(self._rgb).copy()
+
+    def close(self) -> None:
+        self.context.free()
+        self._ctx.free()
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """What to draw on top of the robot (world frame, m)."""
+
+    support_polygon_xy: np.ndarray | None  # (k, 2) hull vertices, counter-clockwise
+    zmp_m: np.ndarray | None
+    com_m: np.ndarray | None
+
+
+def support_polygon_xy(robot) -> np.ndarray | None:
+    """Convex hull of the contact-box bottom corners of the loaded feet (ground truth)."""
+    from scipy.spatial import ConvexHull
+
+    gt = robot.ground_truth()
+    m, d = robot.model, robot.data
+    pts = []
+    for side, force in (("right", gt.contact_force_right_n), ("left", gt.contact_force_left_n)):
+        if force[2] <= LOADED_FOOT_N:
+            continue
+        for g in robot.index.foot_geoms[side]:
+            half = m.geom_size[g]
+            R = d.geom_xmat[g].reshape(3, 3)
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    pts.append((d.geom_xpos[g] + R @ (sx * half[0], sy * half[1], -half[2]))[:2])
+    if len(pts) < 3:
+        return None
+    pts = np.array(pts)
+    hull = ConvexHull(pts)
+    return pts[hull.vertices]
+
+
+def overlay_of(robot) -> Overlay:
+    gt = robot.ground_truth()
+    return Overlay(support_polygon_xy(robot), gt.zmp_m, gt.com_m)
+
+
+# --- scenarios ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """time_s (N,), phase names (N,), q_rad (N, 19) from a trajectory CSV."""
+
+    time_s: np.ndarray
+    phase: tuple[str, ...]
+    q_rad: np.ndarray
+
+    def at(self, t: float) -> np.ndarray:
+        """Linear interpolation per joint, held at the ends."""
+        return np.array([np.interp(t, self.time_s, self.q_rad[:, j])
+                         for j in range(self.q_rad.shape[1])])
+
+
+def read_trajectory_csv(path: Path) -> JointTrajectory:
+    """Read a CSV with columns ``time_s, phase, q1_rad .. q19_rad`` (more are ignored;
+    the format of :mod:`aaubot.gait.trajectory`)."""
+    from aaubot.robot.joints import N_JOINTS
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"trajectory file {path} does not exist")
+    cols = ["time_s", "phase"] + [f"q{i}_rad" for i in range(1, N_JOINTS + 1)]
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = [c for c in cols if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ConfigError(f"{path}: missing columns {missing}")
+        t, ph, q = [], [], []
+        for n, row in enumerate(reader, start=2):
+            try:
+                t.append(float(row["time_s"]))
+                q.append([float(row[f"q{i}_rad"]) for i in range(1, N_JOINTS + 1)])
+            except ValueError as exc:
+                raise ConfigError(f"{path} line {n}: {exc}") from exc
+            ph.append(row["phase"])
+    if len(t) < 1:
+        raise ConfigError(f"{path}: no rows")
+    t_arr = np.array(t)
+    if len(t_arr) > 1 and not np.all(np.diff(t_arr) > 0):
+        raise ConfigError(f"{path}: time_s must increase strictly")
+    return JointTrajectory(t_arr, tuple(ph), np.array(q))
+
+
+def _support_side(phase: str) -> str:
+    from aaubot.dynamics.phases import SupportPhase
+
+    return SupportPhase.parse(phase).side
+
+
+def simulate_frames(robot, seconds: float, fps: float,
+                    trajectory: JointTrajectory | None = None) -> Iterator[tuple[float, object]]:
+    """Run the robot in profile-position mode (zero pose, or the trajectory with the
+    profile velocity at the Table 5.2 limit and 50 rad/s^2), yielding (time, robot) at
+    the frame rate."""
+    from aaubot.robot.joints import N_JOINTS, Joint
+    from aaubot.sim.robot import position_command
+
+    if trajectory is not None:
+        vmax = robot.desc.max_velocity_rad_s
+        for j in Joint:
+            if robot.desc.joint(j).actuated:
+                robot.set_profile(j, vmax[j.index], 50.0, 50.0)
+    n = int(round(seconds / robot.control_period_s))
+    every = max(1, int(round(1.0 / (fps * robot.control_period_s))))
+    t0 = 0.0 if trajectory is None else float(trajectory.time_s[0])
+    for k in range(n + 1):
+        target = np.zeros(N_JOINTS) if trajectory is None else trajectory.at(t0 + robot.time_s)
+        robot.write(position_command(target))
+        if k % every == 0:
+            yield robot.time_s, robot
+        if k < n:
+            robot.step()
+
+
+def render_scenario(output: Path, trajectory_csv: Path | None = None,
+                    seconds: float | None = None, fps: float = 30.0, width: int = 640,
+                    height: int = 480, config=None) -> Path:
+    """Render the zero-pose stand, or a trajectory, to ``output`` (.png: the last frame;
+    .mp4: the whole run)."""
+    from dataclasses import replace
+
+    from aaubot.sim.robot import SimConfig, VirtualRobot
+
+    output = Path(output)
+    suffix = output.suffix.lower()
+    if suffix not in (".png", ".mp4"):
+        raise ConfigError(f"output must end in .png or .mp4, not {output.name!r}")
+    config = config or SimConfig()
+    traj = None
+    q0 = None
+    if trajectory_csv is not None:
+        traj = read_trajectory_csv(trajectory_csv)
+        q0 = traj.q_rad[0]
+        config = replace(config, support=_support_side(traj.phase[0]))
+        if seconds is None:
+            seconds = float(traj.time_s[-1] - traj.time_s[0])
+    seconds = 3.0 if seconds is None else seconds
+    robot = VirtualRobot(config, q0_rad=q0)
+    renderer = OffscreenRenderer(robot.model, width, height)
+    import imageio.v2 as imageio
+
+    output.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if suffix == ".png":
+            frame = None
+            for _, r in simulate_frames(robot, seconds, fps, traj):
+                frame = r
+            img = renderer.render(frame.data, overlay_of(frame), frame.ground_truth().com_m)
+            imageio.imwrite(output, img)
+        else:
+            writer = imageio.get_writer(output, fps=fps, codec="libx264", quality=7,
+                                        macro_block_size=8)
+            try:
+                for _, r in simulate_frames(robot, seconds, fps, traj):
+                    gt = r.ground_truth()
+                    writer.append_data(renderer.render(r.data, overlay_of(r), gt.com_m))
+            finally:
+                writer.close()
+    finally:
+        renderer.close()
+    return output
+
+
+__all__ = ["JointTrajectory", "OffscreenRenderer", "Overlay", "overlay_of",
+           "read_trajectory_csv", "render_scenario", "simulate_frames", "support_polygon_xy"]

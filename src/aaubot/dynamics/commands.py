@@ -53,7 +53,36 @@ def _linearize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from aaubot.dynamics.bench import run_benchmark
+
+    doc = run_benchmark(seconds=args.seconds, repeats=args.repeats)
+    if args.json:
+        print_json(doc)
+        return 0
+    for group in ("floating_base", "pinned_toe_ssp_r"):
+        for name, r in doc[group].items():
+            print(f"{group:<18} {name:<24} {r['calls_per_s']:>12.0f} calls/s")
+    lin = doc["linearization"]
+    print(f"linearisation: analytical {lin['analytical_aba_derivatives_s'] * 1e3:.2f} ms, "
+          f"finite differences {lin['finite_difference_baseline_s'] * 1e3:.2f} ms, "
+          f"ratio {lin['speedup_ratio']:.1f}")
+    der = doc["derivatives_only"]
+    print(f"derivatives only: ABA derivatives {der['aba_derivatives_s'] * 1e6:.0f} us, central "
+          f"differences {der['central_difference_aba_s'] * 1e6:.0f} us, ratio "
+          f"{der['speedup_ratio']:.1f}")
+    return 0
+
+
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    b = groups["bench"].add_parser(
+        "dynamics", help="M/RNEA/ABA calls per second and linearisation vs finite differences")
+    b.add_argument("--seconds", type=float, default=0.3,
+                   help="measuring time per rate (default %(default)g s)")
+    b.add_argument("--repeats", type=int, default=5,
+                   help="repeats for the linearisation timings (best of; default %(default)d)")
+    b.add_argument("--json", action="store_true", help="print JSON")
+    b.set_defaults(func=_bench)
     p = groups["model"].add_parser(
         "linearize", help="linearise the pinned-toe dynamics (38 states, seed eq. 5.29-5.30)",
         description="Linearise the seed's SSP model (support toe pinned) about an operating "

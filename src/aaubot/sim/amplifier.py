@@ -63,6 +63,8 @@ COUNTS_PER_TURN = ENCODER_PULSES_PER_TURN * QUADRATURE
 EPOS_SAMPLE_TIME_S = 1e-3
 """Position loop sample time T_s (seed eq. 7.21-7.23)."""
 RAD_S_PER_RPM = TWO_PI / 60.0
+_QC_PER_RAD = COUNTS_PER_TURN / TWO_PI
+_RAD_PER_QC = TWO_PI / COUNTS_PER_TURN
 
 
 def rad_to_qc(angle_rad: float) -> float:
@@ -280,6 +282,10 @@ class Amplifier:
         self.name = name
         self.current_limit_a = self.config.current_limit_a or motor.max_current_a
         self.profile = self.config.profile
+        g = self.config.position_gains  # cached as plain floats: update() runs at 1 kHz x 23
+        self._kp, self._ki, self._kd = g.kp_ma_per_qc, g.ki_ma_per_qc_sample, g.kd_ma_per_qc
+        self._kw = 1e-3 * g.velocity_ff_ua_per_rad_s  # mA per rad/s
+        self._ka = 1e-3 * g.acceleration_ff_ua_per_rad_s2  # mA per rad/s^2
         self._mode = AmplifierMode.DISABLED
         self._pos_traj = TrapezoidalProfile()
         self._vel_ramp = VelocityRamp()
@@ -429,19 +435,18 @@ class Amplifier:
             self._vel_ramp.target = target
 
     def _position_loop(self, dt: float, pos_qc: float) -> float:
-        g = self.config.position_gains
         samples = dt / EPOS_SAMPLE_TIME_S
+        traj = self._pos_traj
         if self._mode is AmplifierMode.PROFILE_POSITION:
             p = self.profile
-            k = rad_to_qc(1.0)  # qc per motor rad
-            self._pos_traj.update(dt, p.velocity_rad_s * k, p.acceleration_rad_s2 * k,
-                                  p.deceleration_rad_s2 * k)
-            demand = self._pos_traj.position
-            vel_d = qc_to_rad(self._pos_traj.velocity)  # rad/s
-            acc_d = qc_to_rad(self._pos_traj.acceleration)  # rad/s^2
+            traj.update(dt, p.velocity_rad_s * _QC_PER_RAD, p.acceleration_rad_s2 * _QC_PER_RAD,
+                        p.deceleration_rad_s2 * _QC_PER_RAD)
+            demand = traj.position
+            vel_d = traj.velocity * _RAD_PER_QC  # rad/s
+            acc_d = traj.acceleration * _RAD_PER_QC  # rad/s^2
         else:  # POSITION: setting value directly, no feed-forward
             demand = self._position_setting_qc
-            self._pos_traj.reset(demand)
+            traj.reset(demand)
             vel_d = acc_d = 0.0
         e = float(round(demand)) - pos_qc  # qc; the EPOS demand is an integer count
         self.following_error_qc = e
@@ -452,9 +457,8 @@ class Amplifier:
         i_int_new = self._int_qc + e * samples
         d_e = (e - self._prev_error_qc) / samples
         self._prev_error_qc = e
-        i_ma = (g.kp_ma_per_qc * e + g.ki_ma_per_qc_sample * i_int_new + g.kd_ma_per_qc * d_e
-                + 1e-3 * g.velocity_ff_ua_per_rad_s * vel_d
-                + 1e-3 * g.acceleration_ff_ua_per_rad_s2 * acc_d)  # mA
+        i_ma = (self._kp * e + self._ki * i_int_new + self._kd * d_e
+                + self._kw * vel_d + self._ka * acc_d)  # mA
         i = 1e-3 * i_ma  # A
         # Anti-windup: integrate only while the output is not saturated (or unwinding).
         if abs(i) < self.current_limit_a or (i_int_new * e) < 0 or \

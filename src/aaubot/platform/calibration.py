@@ -241,14 +241,43 @@ EXCITATION_TOLERANCE = 1e-3
 largest one (loads scaled by Table 3.1), is below this."""
 
 
-def _describe_direction(v: np.ndarray) -> str:
-    v = v / np.max(np.abs(v)) * (1 if v[np.argmax(np.abs(v))] > 0 else -1)
-    big = [(abs(x), i) for i, x in enumerate(v) if abs(x) > 0.05]
-    if len(big) == 1:
-        return WRENCH_AXES[big[0][1]]
-    terms = " ".join(f"{'+' if v[i] >= 0 else '-'} {abs(v[i]):.2f}*{WRENCH_AXES[i]}"
-                     for _, i in sorted(big, key=lambda t: t[1]))
-    return "the combination " + terms.lstrip("+ ") + " (loads scaled by Table 3.1)"
+def _describe_unexcited(null_scaled: np.ndarray) -> list[str]:
+    """Readable form of the unexcited load directions (rows: orthonormal null vectors of
+    the centred loads scaled by Table 3.1): single axes that stay constant, then linear
+    relations the loads always satisfy, in physical units, one per remaining direction
+    (reduced row echelon form, so each names as few axes as possible)."""
+    out = []
+    single = [i for i in range(6) if np.linalg.norm(null_scaled[:, i]) > 0.999]
+    out += [f"{WRENCH_AXES[i]} (constant over all rows)" for i in single]
+    rest = null_scaled.copy()
+    rest[:, single] = 0.0
+    k = len(null_scaled) - len(single)
+    if k <= 0:
+        return out
+    basis = np.linalg.svd(rest)[2][:k] / TABLE_3_1_MAX_LOAD   # relation coefficients
+    row = 0
+    for col in range(6):                                       # reduced row echelon form
+        if row == k:
+            break
+        pivot = row + int(np.argmax(np.abs(basis[row:, col])))
+        if abs(basis[pivot, col]) < 1e-9 * np.abs(basis).max():
+            continue
+        basis[[row, pivot]] = basis[[pivot, row]]
+        basis[row] /= basis[row, col]
+        for r in range(k):
+            if r != row:
+                basis[r] -= basis[r, col] * basis[row]
+        row += 1
+    for coeffs in basis:
+        terms = [(c, WRENCH_AXES[i]) for i, c in enumerate(coeffs)
+                 if abs(c) > 1e-6 * np.abs(coeffs).max()]
+        text = " ".join(f"{'-' if c < 0 else '+'} {abs(c):.4g}*{name}" for c, name in terms)
+        text = text.replace("+ 1*", "+ ").replace("- 1*", "- ").lstrip("+ ")
+        names = [n for _, n in terms]
+        joined = ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else names[0]
+        out.append(f"{joined} only change together "
+                   f"({text} = const; N, N m)")
+    return out
 
 
 def _check_data(wrench: np.ndarray, counts: np.ndarray, with_offset: bool) -> np.ndarray:
@@ -280,11 +309,10 @@ def _check_data(wrench: np.ndarray, counts: np.ndarray, with_offset: bool) -> np
         raise CalibrationDataError("no load is applied in any row")
     weak = [k for k in range(6) if s[k] < EXCITATION_TOLERANCE * s[0]]
     if weak:
-        what = "; ".join(_describe_direction(vt[k]) for k in weak)
+        what = "; ".join(_describe_unexcited(vt[weak]))
         raise CalibrationDataError(
-            f"the loading does not excite {len(weak)} of the 6 load directions: {what}"
-            + (" (constant over all rows, so indistinguishable from the offset)"
-               if with_offset else "") + "; add loading cases that change them")
+            f"the loading does not excite {len(weak)} of the 6 load directions: {what}; "
+            "add loading cases that change them independently")
     return s
 
 

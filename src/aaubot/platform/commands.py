@@ -19,6 +19,8 @@ _SHARED: dict[str, argparse._SubParsersAction] = {}
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     _register_can(groups)
+    from aaubot.platform.serial.commands import register_serial  # serial devices' commands
+    register_serial(groups)
 
 
 def decode_subparsers(groups: dict[str, argparse._SubParsersAction]) \

@@ -1,9 +1,9 @@
 """`aaubot platform ...` subcommands of the serial devices.
 
 ``register_serial(groups)`` adds them to ``groups["platform"]``; it is called from the
-platform's own commands module.  The shared ``aaubot platform decode fts|imu|can`` command
-lives there too and calls :func:`decode_fts_file` / :func:`decode_imu_file` (or, with
-open streams, :func:`aaubot.platform.serial.decode.decode_fts` / ``decode_imu``).
+platform's own commands module, whose shared ``aaubot platform decode`` parser gets the
+devices ``fts`` and ``imu`` here (capture on stdin, or a file with ``--input``), calling
+:func:`aaubot.platform.serial.decode.decode_fts` / ``decode_imu``.
 
 * ``fts-emulate`` / ``imu-emulate``: run emulated devices on pseudo-terminals and print
   the paths (to try a driver by hand);
@@ -56,6 +56,15 @@ def decode_imu_file(path: str, out=None) -> int:
     finally:
         if stream is not sys.stdin.buffer:
             stream.close()
+
+
+def _decode(args: argparse.Namespace) -> int:
+    fn = decode_fts_file if args.device == "fts" else decode_imu_file
+    code = fn(args.input)
+    if code != 0:
+        print(f"aaubot: error: unusable {args.device.upper()} capture: no valid frame or "
+              "message (see the error lines)", file=sys.stderr)
+    return code
 
 
 def _sleep_or_interrupt(seconds: float | None) -> None:
@@ -178,7 +187,20 @@ def _fts_throughput(args: argparse.Namespace) -> int:
 
 
 def register_serial(groups: dict[str, argparse._SubParsersAction]) -> None:
+    from aaubot.platform.commands import decode_subparsers
+
     platform = groups["platform"]
+    decode = decode_subparsers(groups)
+    for device, help_text in (
+            ("fts", "Lorenz FTS amplifier capture (telegrams + SOSM frames, seed 4.7)"),
+            ("imu", "Xsens MTi capture (Xbus messages, MTData2)")):
+        p = decode.add_parser(device, help=help_text,
+                              description=f"Decode a {help_text} from stdin (or --input) to "
+                                          "JSON lines: one per frame/message, one per fault "
+                                          "with its byte offset, then a summary.")
+        p.add_argument("--input", default="-", metavar="FILE",
+                       help="capture file instead of stdin")
+        p.set_defaults(func=_decode)
     p = platform.add_parser("fts-emulate", help="run six emulated Lorenz FTS amplifiers "
                                                 "(Table 4.1) on pseudo-terminals")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long "

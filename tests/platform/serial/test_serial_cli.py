@@ -1,0 +1,46 @@
+"""`aaubot platform decode fts|imu` and `aaubot platform fts-throughput`."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from aaubot.cli import main
+from aaubot.platform.serial.lorenz import LorenzCommand, Telegram, encode_sosm_frame
+from aaubot.platform.serial.throughput import measure_fts_streams
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    # aaubot.platform.commands caches its shared `decode` subparsers per process; clear it
+    # so that several main() calls in one test process work (reported to its owner)
+    module = sys.modules.get("aaubot.platform.commands")
+    if module is not None and isinstance(getattr(module, "_SHARED", None), dict):
+        module._SHARED.clear()
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_decode_fts_command(tmp_path, capsys):
+    data = Telegram(LorenzCommand.ACK, 0xFF, 6).encode() + b"".join(
+        encode_sosm_frame(-7 * k, 3 * k, k) for k in range(12))
+    path = tmp_path / "fts.bin"
+    path.write_bytes(data)
+    code, out, _ = run(capsys, "platform", "decode", "fts", "--input", str(path))
+    lines = [json.loads(x) for x in out.splitlines()]
+    assert code == 0
+    assert [x["counter"] for x in lines if x["type"] == "sosm_frame"] == list(range(12))
+    path.write_bytes(b"\x00\x01" * 40)
+    code, out, err = run(capsys, "platform", "decode", "imu", "--input", str(path))
+    assert code == 2 and "unusable IMU capture" in err
+    assert json.loads(out.splitlines()[-1])["usable"] is False
+
+
+def test_six_fts_streams_lose_no_frame():
+    # seed 4.7: six amplifiers at 1250 S/s.  Every frame an emulator sent must arrive
+    # (ground truth from the emulators' counters) and no counter may jump.
+    result = measure_fts_streams(6, 2.0)
+    assert result["frames_received"] == result["frames_sent"] > 6 * 2000
+    assert result["lost_frames_counter_gaps"] == 0
+    assert result["lost_frames_unaccounted"] == 0
+    assert result["sync_losses"] == 0 and result["buffer_flushes"] == 0

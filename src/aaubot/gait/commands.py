@@ -48,7 +48,7 @@ def _sweep(args: argparse.Namespace) -> int:
     result = run_sweep(params, args.candidates, Path(args.output), jobs=args.jobs,
                        seed=args.seed, ranges=ranges or None, steps=args.steps,
                        progress=not args.quiet, resume=args.resume,
-                       energy_top=args.energy_top)
+                       energy_top=args.energy_top, refine=args.refine)
     if args.json:
         print_json(result)
     else:
@@ -118,6 +118,9 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--energy-top", type=int, default=50,
                    help="inverse dynamics for this many leading candidates (energy ranks "
                         "ties of margin and index)")
+    p.add_argument("--refine", type=int, default=0, metavar="ROUNDS",
+                   help="spend half the candidates on ROUNDS rounds sampled around the "
+                        "best feasible ones so far (0: one Latin hypercube, the seed's way)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep in the output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

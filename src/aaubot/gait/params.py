@@ -106,7 +106,9 @@ SCHEMA: dict[str, ParamSpec] = {s.name: s for s in [
 
 STRING_PARAMS = {"method": METHODS}
 BOOL_PARAMS = {"with_toes": "support polygon includes the toe plates (seed 6.3.1: toe "
-                            "feature disabled, foot and toe one plate)"}
+                            "feature disabled, foot and toe one plate)",
+               "score_zmp": "score the ZMP instead of the GCoM (always for the dynamic "
+                            "methods; for a faster static gait)"}
 
 
 def check_value(name: str, value) -> float | str | bool:

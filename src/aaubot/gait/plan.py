@@ -37,8 +37,9 @@ def build_task(params: GaitParameters, steps: int = 2, batch: dict | None = None
 
 
 def scored_point(params: GaitParameters) -> str:
-    """GCoM for the static gait (seed 6.3.1: GCoM = ZMP), ZMP for the dynamic ones."""
-    return "gcom" if params.method == "static" else "zmp"
+    """GCoM for the static gait (seed 6.3.1: GCoM = ZMP), ZMP for the dynamic ones and
+    when ``score_zmp`` (a faster static gait)."""
+    return "gcom" if params.method == "static" and not params.score_zmp else "zmp"
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from aaubot.dynamics.phase_estimator import (
 )
 from aaubot.dynamics.phases import SupportPhase as P
 from aaubot.errors import ConfigError
+from aaubot.robot.joints import Joint
 
 D = np.radians
 FLAT, TOE, HEEL, SWING = (0.0, 0.0, 0.0), (0.0, D(20), D(-20)), (0.0, D(-10), 0.0), \
@@ -107,3 +108,25 @@ def test_bad_configuration():
         Band(0.0, 0.01)
     with pytest.raises(ConfigError, match="same length"):
         inputs_from_arrays([0, 0], [0], [0], [0], [0], [0], [0], [0])
+
+
+def test_inputs_from_a_robot_configuration():
+    from aaubot.dynamics.phase_estimator import inputs_from_configuration
+    from aaubot.kinematics.model import default_model
+
+    robot = default_model()
+    th = np.zeros(19)
+    s = inputs_from_configuration(robot, robot.q_on_support(th, "left"))
+    # zero pose on the left sole: both soles on the ground (rounding), feet side by side
+    assert abs(s.z_right_m) < 1e-12 and abs(s.z_left_m) < 1e-12
+    assert s.pitch_left_rad == pytest.approx(0.0, abs=1e-12)
+    assert s.x_left_m == pytest.approx(s.x_right_m, abs=1e-12)
+    e = PhaseEstimator()
+    assert e.update(s) is P.DSP_L and e.update(s) is P.DSP_L
+    # bend the right knee and hip (seed signs: knee 4 in [-95, 1] deg, hip 6 in [-81, 11]):
+    # the right foot comes off the ground and the left one carries: SSP-L
+    th[Joint.RIGHT_KNEE_PITCH.index] = np.radians(-40)
+    th[Joint.RIGHT_HIP_PITCH.index] = np.radians(-20)
+    s = inputs_from_configuration(robot, robot.q_on_support(th, "left"))
+    assert s.z_right_m > 0.02 and abs(s.z_left_m) < 1e-12
+    assert [e.update(s) for _ in range(3)][-1] is P.SSP_L

@@ -169,4 +169,33 @@ def inputs_from_arrays(z_right_m, z_left_m, pitch_right_rad, pitch_left_rad, toe
     return [PhaseInputs(*(float(c[k]) for c in cols)) for k in range(n)]
 
 
-__all__ = ["Band", "PhaseEstimator", "PhaseInputs", "PhaseThresholds", "inputs_from_arrays"]
+def inputs_from_configuration(robot, q: np.ndarray) -> PhaseInputs:
+    """The signals of eq. 5.38 from a Pinocchio configuration of a
+    :class:`aaubot.kinematics.model.RobotModel` (world frame, ground at z = 0): lowest sole
+    or toe-plate corner height, foot pitch (ZYX), toe angles theta_1 / theta_14 and the
+    sole-frame x of each foot."""
+    import pinocchio as pin
+
+    from aaubot.robot.joints import Joint
+
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    foot = robot.desc.foot
+    sole_c, toe_c = foot.sole_corners_m(), foot.toe_corners_m()
+    out = {}
+    for side in ("right", "left"):
+        Mf = robot.data.oMf[robot.model.getFrameId(f"{side}_foot")]
+        Mt = robot.data.oMf[robot.model.getFrameId(f"{side}_toe_link")]
+        z = min(float((Mf.rotation @ sole_c.T).T[:, 2].min() + Mf.translation[2]),
+                float((Mt.rotation @ toe_c.T).T[:, 2].min() + Mt.translation[2]))
+        R = Mf.rotation
+        pitch = float(np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0])))
+        x = float(robot.data.oMf[robot.model.getFrameId(f"{side}_sole")].translation[0])
+        out[side] = (z, pitch, x)
+    theta = robot.seed_from_pin(q)
+    return PhaseInputs(out["right"][0], out["left"][0], out["right"][1], out["left"][1],
+                       float(theta[Joint.RIGHT_TOE.index]), float(theta[Joint.LEFT_TOE.index]),
+                       out["right"][2], out["left"][2])
+
+
+__all__ = ["Band", "PhaseEstimator", "PhaseInputs", "PhaseThresholds", "inputs_from_arrays",
+           "inputs_from_configuration"]

@@ -209,3 +209,22 @@ def test_bad_inputs_are_named():
     amp = Amplifier(M60, 111.0, name="left_shoulder_pitch")
     with pytest.raises(ValueError, match="left_shoulder_pitch"):
         amp.set_position_target(float("nan"))
+
+
+def test_epos_unit_setters_and_readings():
+    amp = Amplifier(M60, 111.0)
+    amp.set_mode(AmplifierMode.CURRENT)
+    amp.set_current_target_ma(1500)
+    amp.update(DT, 0.0, rpm_to_rad_s(1234.4))
+    assert amp.current_actual_ma == 1500 and amp.velocity_actual_rpm == 1234
+    amp.set_current_limit(1.0)
+    assert amp.update(DT, 0.0, 0.0) == 1.0
+
+
+def test_position_mode_takes_external_feed_forward():
+    cfg = AmplifierConfig(position_gains=PositionGains(p_gain=0, i_gain=0, d_gain=0))
+    amp = Amplifier(M60, 111.0, cfg)
+    amp.set_mode(AmplifierMode.POSITION)
+    amp.set_position_target_qc(0, velocity_ff_rad_s=100.0, acceleration_ff_rad_s2=50.0)
+    # 1600 uA/(rad/s) * 100 + 1000 uA/(rad/s^2) * 50 = 0.21 A  (Table 7.1 factors)
+    assert amp.update(DT, 0.0, 0.0) == pytest.approx(0.21, rel=1e-12)

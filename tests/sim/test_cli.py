@@ -1,13 +1,27 @@
 """`aaubot sim ...` commands print what the issue asks for."""
 
+import argparse
 import json
 import subprocess
 import sys
 
 import pytest
 
-from aaubot.cli import main
+from aaubot.errors import ConfigError
+from aaubot.sim import commands
 from aaubot.sim.client import SimClient
+
+
+def main(argv):
+    """Run `aaubot sim ...` through this area's own `register` only, so these tests do not
+    depend on the other areas' commands (the real entry point is tested by
+    test_serve_command_listens_on_loopback)."""
+    parser = argparse.ArgumentParser(prog="aaubot")
+    top = parser.add_subparsers(dest="command", required=True)
+    sim = top.add_parser("sim").add_subparsers(dest="subcommand", required=True)
+    commands.register({"": top, "sim": sim})
+    args = parser.parse_args(argv)
+    return args.func(args)
 
 
 def _json(capsys, argv):
@@ -37,9 +51,9 @@ def test_arm_step_and_inverse_dynamics_json(capsys):
     assert code == 0 and doc["max_rel_error"] < 1e-9
 
 
-def test_bad_render_suffix_is_a_one_line_error(capsys, tmp_path):
-    assert main(["sim", "render", "-o", str(tmp_path / "x.gif")]) == 2
-    assert "png or .mp4" in capsys.readouterr().err
+def test_bad_render_suffix_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="png or .mp4"):
+        main(["sim", "render", "-o", str(tmp_path / "x.gif")])
 
 
 def test_serve_command_listens_on_loopback():

@@ -242,3 +242,17 @@ def test_webots_variant_of_model_welds_and_unlimits():
                                 contacts=False))
     assert m.nq == N_JOINTS and not m.jnt_limited.any()
     assert not m.geom_contype.any() and not m.geom_conaffinity.any()
+
+
+def test_external_currents_hook_applies_kt_i_g_and_reports_motor_angles():
+    robot = VirtualRobot(QUIET)
+    i = np.zeros(len(MOTORS_BY_INDEX))
+    k = [n for n, s in enumerate(MOTORS_BY_INDEX) if s.joint == Joint.LEFT_SHOULDER_PITCH][0]
+    i[k] = -1.0
+    robot.step_currents(i, 20)
+    spec = DESC.joint(Joint.LEFT_SHOULDER_PITCH)
+    act = robot.model.actuator(spec.name).id
+    assert robot.data.actuator_force[act] == pytest.approx(-53.8e-3 * 111)
+    angle, speed = robot.motor_angles_rad()
+    q = robot.ground_truth().joint_position_rad[Joint.LEFT_SHOULDER_PITCH.index]
+    assert angle[k] == pytest.approx(111 * q, rel=1e-12) and angle[k] < 0

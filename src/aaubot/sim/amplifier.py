@@ -292,6 +292,7 @@ class Amplifier:
         self._position_setting_qc = 0.0
         self._velocity_setting_rad_s = 0.0
         self._current_setting_a = 0.0
+        self._external_ff = (0.0, 0.0)
         self._encoder_zero_rad: float | None = None
         self._needs_init = True
         self._int_qc = 0.0
@@ -329,12 +330,40 @@ class Amplifier:
         encoder reference."""
         self.set_position_target_qc(rad_to_qc(motor_angle_rad))
 
-    def set_position_target_qc(self, qc: float) -> None:
-        """Target position 0x607A / position mode setting value 0x2062, in qc."""
-        if not math.isfinite(qc):
+    def set_position_target_qc(self, qc: float, velocity_ff_rad_s: float = 0.0,
+                               acceleration_ff_rad_s2: float = 0.0) -> None:
+        """Target position 0x607A / position mode setting value 0x2062, in qc.
+
+        In POSITION mode an external trajectory (e.g. a CANopen emulator's own profile
+        generator) may pass its demand velocity and acceleration (motor side) for the
+        feed-forward terms; PROFILE_POSITION uses its own generator's."""
+        if not (math.isfinite(qc) and math.isfinite(velocity_ff_rad_s)
+                and math.isfinite(acceleration_ff_rad_s2)):
             raise ValueError(f"{self.name}: position target must be finite")
         self._position_setting_qc = float(round(qc))
         self._pos_traj.target = self._position_setting_qc
+        self._external_ff = (float(velocity_ff_rad_s), float(acceleration_ff_rad_s2))
+
+    def set_position_gains(self, gains: PositionGains) -> None:
+        """Object 0x60FB (takes effect at the next cycle)."""
+        self._kp, self._ki, self._kd = gains.kp_ma_per_qc, gains.ki_ma_per_qc_sample, \
+            gains.kd_ma_per_qc
+        self._kw = 1e-3 * gains.velocity_ff_ua_per_rad_s
+        self._ka = 1e-3 * gains.acceleration_ff_ua_per_rad_s2
+
+    def set_current_limit(self, current_a: float) -> None:
+        """Output current limit (object 0x6410-02), A."""
+        if not (current_a > 0 and math.isfinite(current_a)):
+            raise ValueError(f"{self.name}: current limit must be finite and > 0")
+        self.current_limit_a = float(current_a)
+
+    def set_velocity_target_rpm(self, rpm: float) -> None:
+        """Velocity set-point in the EPOS unit (rpm, motor side)."""
+        self.set_velocity_target(rpm_to_rad_s(rpm))
+
+    def set_current_target_ma(self, ma: float) -> None:
+        """Current mode setting value 0x2030 in mA."""
+        self.set_current_target(1e-3 * ma)
 
     def set_velocity_target(self, motor_velocity_rad_s: float) -> None:
         """Target velocity 0x60FF / velocity mode setting value 0x206B (motor rad/s)."""
@@ -384,6 +413,16 @@ class Amplifier:
         if self._mode is AmplifierMode.PROFILE_VELOCITY:
             return self._vel_ramp.velocity == self._vel_ramp.target
         return True
+
+    @property
+    def velocity_actual_rpm(self) -> int:
+        """Object 0x606C: motor speed in whole rpm."""
+        return int(round(rad_s_to_rpm(self.velocity_actual_rad_s)))
+
+    @property
+    def current_actual_ma(self) -> int:
+        """Object 0x6078: motor current in whole mA (ideal current loop)."""
+        return int(round(1e3 * self.current_demand_a))
 
     def joint_torque_nm(self, current_a: float | None = None) -> float:
         """Joint-side torque of this motor: K_T I G (seed eq. 5.3 through the gear)."""
@@ -444,10 +483,10 @@ class Amplifier:
             demand = traj.position
             vel_d = traj.velocity * _RAD_PER_QC  # rad/s
             acc_d = traj.acceleration * _RAD_PER_QC  # rad/s^2
-        else:  # POSITION: setting value directly, no feed-forward
+        else:  # POSITION: setting value directly, feed-forward only if given externally
             demand = self._position_setting_qc
             traj.reset(demand)
-            vel_d = acc_d = 0.0
+            vel_d, acc_d = self._external_ff
         e = float(round(demand)) - pos_qc  # qc; the EPOS demand is an integer count
         self.following_error_qc = e
         if abs(e) > self.config.max_following_error_qc:

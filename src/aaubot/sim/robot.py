@@ -291,6 +291,36 @@ class VirtualRobot(RobotIO):
         if not np.all(np.isfinite(d.qacc)) or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationDiverged(f"MuJoCo integration diverged at t = {d.time:.3f} s")
 
+    # --- hooks for an external amplifier emulation (platform CANopen emulator) ---------
+    def motor_angles_rad(self) -> tuple[np.ndarray, np.ndarray]:
+        """(23,) motor angles from the encoder reference and (23,) motor speeds, Table K.1
+        order: ``G (q - q_ref)``, ``G q'`` - what each amplifier's encoder sees."""
+        q = self.data.qpos[self.index.qpos][self._motor_joint]
+        v = self.data.qvel[self.index.dof][self._motor_joint]
+        return self._motor_gear * (q - self._q_ref[self._motor_joint]), self._motor_gear * v
+
+    def step_currents(self, current_a: np.ndarray, n_steps: int = 1) -> None:
+        """Advance ``n_steps`` 1 ms steps with the 23 motor currents given (A), bypassing
+        the built-in amplifiers: for an external EPOS emulation that runs its own
+        regulators and asks for the motor state every 1 ms (:meth:`motor_angles_rad`).
+        The currents are clipped to each motor's limit (D7)."""
+        i = np.asarray(current_a, dtype=float)
+        if i.shape != (N_MOTORS,) or not np.all(np.isfinite(i)):
+            raise ConfigError(f"need {N_MOTORS} finite motor currents")
+        lim = np.array([amp.current_limit_a for amp in self.amplifiers])
+        i = np.clip(i, -lim, lim)
+        tau = np.zeros(N_JOINTS)
+        np.add.at(tau, self._motor_joint, self._kt * self._motor_gear * i)
+        act = self.index.actuator
+        for amp, ik in zip(self.amplifiers, i, strict=True):
+            amp.current_demand_a = float(ik)
+        for _ in range(int(n_steps)):
+            self.data.ctrl[act[act >= 0]] = tau[act >= 0]
+            mujoco.mj_step(self.model, self.data)
+            self.steps += 1
+        self._torque_joint = tau
+        self._fresh = False
+
     def _forward(self) -> None:
         if not self._fresh:
             mujoco.mj_forward(self.model, self.data)

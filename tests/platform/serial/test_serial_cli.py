@@ -44,3 +44,21 @@ def test_six_fts_streams_lose_no_frame():
     assert result["lost_frames_counter_gaps"] == 0
     assert result["lost_frames_unaccounted"] == 0
     assert result["sync_losses"] == 0 and result["buffer_flushes"] == 0
+
+
+def test_fts_read_and_imu_read_commands(capsys):
+    from aaubot.platform.serial.lorenz_emulator import LorenzAmplifierEmulator
+    from aaubot.platform.serial.xsens_emulator import XsensEmulator
+
+    with LorenzAmplifierEmulator(6, 14693) as emu:
+        code, out, _ = run(capsys, "platform", "fts-read", emu.port_path, "--sw-id", "6",
+                           "--seconds", "0.3", "--every", "0.05")
+    lines = [json.loads(x) for x in out.splitlines()]
+    assert code == 0 and lines[0]["sw_id"] == 6
+    assert lines[-1]["state"] == "stopped" and lines[-1]["samples"] > 100
+    with XsensEmulator() as emu:
+        code, out, _ = run(capsys, "platform", "imu-read", emu.port_path, "--seconds", "0.3")
+    lines = [json.loads(x) for x in out.splitlines()]
+    assert code == 0 and "quaternion_wxyz" in lines[0] and lines[-1]["lost_samples"] == 0
+    code, _, err = run(capsys, "platform", "fts-read", "/dev/no-such-tty")
+    assert code == 2 and "/dev/no-such-tty" in err

@@ -264,3 +264,47 @@ def test_xsens_unplugged_and_silent(thread_errors):
     assert driver.state is DriverState.DISCONNECTED
     driver.stop()
     assert thread_errors == []
+
+
+def test_emulator_config_and_raw_commands():
+    def exchange(port, parser, telegram):
+        port.write(telegram.encode())
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            got = [e.telegram for e in parser.feed(port.read(64))
+                   if isinstance(e, ReceivedTelegram)]
+            if got:
+                return got[0]
+        raise AssertionError("no reply")
+
+    source = constant_bridge_source(counts_to_mv_per_v(-300.0), counts_to_mv_per_v(700.0))
+    with LorenzAmplifierEmulator(4, 14690, source, noise_counts_rms=0.0) as emu:
+        port = serial.Serial(emu.port_path, 115200, timeout=0.05)
+        parser = LorenzStreamParser()
+        try:
+            hello = exchange(port, parser, Telegram(LorenzCommand.HELLO, 4, HOST_ADDRESS))
+            assert hello.command == LorenzCommand.HELLO and hello.parameters == bytes([4])
+            raw = exchange(port, parser, Telegram(LorenzCommand.READ_RAW, 4, HOST_ADDRESS))
+            a, b = (int.from_bytes(raw.parameters[k:k + 2], "big", signed=True) for k in (0, 2))
+            assert (a, b) == (-300, 700) and len(raw.parameters) == 9
+            block0 = exchange(port, parser, Telegram(LorenzCommand.READ_CONFIG, 4, HOST_ADDRESS,
+                                                     bytes([0])))
+            assert block0.parameters[:4] == bytes([0]) + (14690).to_bytes(2, "big") + bytes([4])
+            data = bytes(range(32))
+            ack = exchange(port, parser, Telegram(LorenzCommand.WRITE_CONFIG, 4, HOST_ADDRESS,
+                                                  bytes([9]) + data))
+            assert ack.command == LorenzCommand.ACK
+            back = exchange(port, parser, Telegram(LorenzCommand.READ_CONFIG, 4, HOST_ADDRESS,
+                                                   bytes([9])))
+            assert back.parameters == bytes([9]) + data
+            short = exchange(port, parser, Telegram(LorenzCommand.WRITE_CONFIG, 4, HOST_ADDRESS,
+                                                    bytes([9, 1])))
+            assert short.command == LorenzCommand.NACK
+            assert short.parameters == bytes([LorenzError.BAD_PARAMETER_SIZE])
+            # a telegram for another address is ignored, an unknown command is refused
+            port.write(Telegram(LorenzCommand.HELLO, 5, HOST_ADDRESS).encode())
+            unknown = exchange(port, parser, Telegram(0x4B, 4, HOST_ADDRESS))
+            assert unknown.command == LorenzCommand.NACK
+            assert unknown.parameters == bytes([LorenzError.BAD_COMMAND])
+        finally:
+            port.close()

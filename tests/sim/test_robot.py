@@ -32,11 +32,14 @@ def _sole_corners_world(robot):
     return np.array(pts)
 
 
+@pytest.mark.filterwarnings("error")  # any Python-level warning from compiling/stepping fails
 def test_model_compiles_and_runs_without_warnings():
     robot = VirtualRobot(QUIET)
     robot.write(position_command(np.zeros(N_JOINTS)))
     robot.step(250)  # 1 s
-    assert all(int(w.number) == 0 for w in robot.data.warning)
+    assert all(int(w.number) == 0 for w in robot.data.warning)  # MuJoCo's runtime warnings
+    for variant in (ModelVariant(joint_limits=False), ModelVariant(contacts=False)):
+        assert load_model(variant).nu == 17
 
 
 def test_model_carries_description_armature_friction_and_torque_limits():

@@ -139,10 +139,15 @@ def test_standing_sensors_and_ground_truth_balance():
     robot = VirtualRobot(QUIET)
     robot.write(position_command(np.zeros(N_JOINTS)))
     robot.step(250)
-    gt = robot.ground_truth()
     weight = DESC.total_mass_kg * 9.81
-    total = gt.contact_force_right_n + gt.contact_force_left_n
-    # static: floor force = weight; 0.1 % for the residual motion of the settling contacts
+    # static on average: over 1 s the mean floor force is the weight (momentum balance;
+    # the residual is m dv/T of the settled robot's micro-motion, < 1e-3 of the weight)
+    forces = []
+    for _ in range(250):
+        robot.step()
+        gt = robot.ground_truth()
+        forces.append(gt.contact_force_right_n + gt.contact_force_left_n)
+    total = np.mean(forces, axis=0)
     assert total[2] == pytest.approx(weight, rel=1e-3)
     assert np.abs(total[:2]).max() < 1e-3 * weight
     # FTS: each sees its foot's floor force minus the weight below the sensor (foot + toe)
@@ -213,23 +218,27 @@ def test_disabled_amplifiers_apply_no_torque():
 
 
 def test_joint_point_and_com_kinematics_are_consistent_with_mujoco():
-    robot = VirtualRobot(SimConfig(noise=SensorNoise.none(), control_period_s=0.001))
+    # pelvis welded, no contacts: the check is about the point kinematics, not the feet
+    variant = ModelVariant(fixed_base_xyz_quat=(0, 0, 1.0, 1, 0, 0, 0), contacts=False)
+    robot = VirtualRobot(SimConfig(noise=SensorNoise.none(), control_period_s=0.001,
+                                   variant=variant))
     robot.write(position_command(joint_vector({Joint.RIGHT_SHOULDER_PITCH: -20 * DEG})))
     robot.step(50)  # mid-way through the profile's acceleration ramp (0.1 s long)
     p, v, a = robot.link_com_kinematics()
     np.testing.assert_allclose(p, robot.data.xipos[robot.index.link_body], atol=0)
     arm = [lk.name for lk in DESC.links].index("right_arm")
-    p0, v0, a0 = p[arm].copy(), v[arm].copy(), a[arm].copy()
+    p0, v0 = p[arm].copy(), v[arm].copy()
     robot.step(1)  # 1 ms
     p1, v1, a1 = (x[arm].copy() for x in robot.link_com_kinematics())
-    # MuJoCo integrates semi-implicitly (v1 = v0 + h a0, q1 = q0 + h v1): the differences
-    # over one 1 ms step equal v1 and a0 up to the curvature of the CoM path,
-    # ~ |w|^2 r h ~ 4e-4 m/s and ~ jerk h ~ 0.02 m/s^2 here
-    np.testing.assert_allclose((p1 - p0) / 1e-3, v1, atol=5e-4)
-    # accelerations with gravity excluded (the arm CoM accelerates ~3.4 m/s^2; a gravity
-    # offset would be 9.81)
-    assert np.linalg.norm(a0) > 3.0
-    np.testing.assert_allclose((v1 - v0) / 1e-3, a0, atol=5e-2)
+    # MuJoCo integrates semi-implicitly (v1 = v0 + h a, q1 = q0 + h v1), and the reported
+    # acceleration is that of the torque applied during the last step: backward
+    # differences over one 1 ms step equal v1 and a1 up to the change of the state within
+    # the step, ~ |w|^2 r h ~ 1e-4 m/s and ~ jerk h ~ 0.01 m/s^2 here
+    np.testing.assert_allclose((p1 - p0) / 1e-3, v1, atol=2e-4)
+    # accelerations with gravity excluded: the arm CoM accelerates forward by 2-5 m/s^2
+    # (PID ripple) and hardly vertically; a gravity offset would put 9.81 in z
+    assert a1[0] > 1.0 and abs(a1[2]) < 1.0
+    np.testing.assert_allclose((v1 - v0) / 1e-3, a1, atol=1e-2)
     pj = robot.joint_point_kinematics()[0]
     np.testing.assert_allclose(pj, robot.ground_truth().joint_axis_position_m, atol=1e-15)
 

@@ -441,7 +441,11 @@ class VirtualRobot(RobotIO):
     def body_kinematics(self, bodies: np.ndarray, points: str) -> tuple[np.ndarray, ...]:
         """World position, velocity and acceleration (each (n, 3)) of a point on each body:
         ``points='origin'`` the body frame origin (= its parent joint's axis point here),
-        ``'com'`` the body's CoM.  Accelerations are classical (gravity excluded)."""
+        ``'com'`` the body's CoM.  Accelerations are classical (gravity excluded) and, like
+        ``GroundTruth.joint_acceleration_rad_s2``, those of the state at the end of the
+        period under the torques applied during its last 1 ms step (the amplifiers compute
+        the next step's torques from this state; their sample-to-sample ripple makes the
+        acceleration jump at every step boundary)."""
         self._forward()
         m, d = self.model, self.data
         mujoco.mj_rnePostConstraint(m, d)

@@ -66,6 +66,8 @@ SCHEMA: dict[str, ParamSpec] = {s.name: s for s in [
        "6.3.4 (0.28)"),
     _p("swing_inset_m", 0.0, 0.2, "m", "swing foot moved toward the stance foot at t3",
        "ours"),
+    _p("swing_pitch_deg", -30.0, 30.0, "deg", "swing-foot pitch at t3 (toe down > 0); "
+       "relieves the swing ankle (joints 3/12) when the knee folds", "ours (seed: 0, 6.3.4)"),
     _p("toe_angle_deg", 0.0, 60.0, "deg", "theta_b: toe angle at toe-off (seed-dynamic)",
        "Table 6.2, eq. F.1"),
     # --- torso / pelvis (eq. 6.12-6.21, F.5-F.14) ----------------------------------------

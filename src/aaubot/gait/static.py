@@ -173,6 +173,8 @@ def build_static(params: GaitParameters, steps: int = 2, batch: dict | None = No
         for side in ("right", "left"):
             w.add(f"{side}_foot_pitch", t1, 0.0, 0.0)
             w.add(f"{side}_foot_pitch", t4, 0.0, 0.0)
+        w.add(f"{sw}_foot_pitch", t2, 0.0, 0.0)
+        w.add(f"{sw}_foot_pitch", t3, v.swing_pitch_deg * DEG, 0.0)
         # --- waist (eq. 6.16-6.21) and height (6.12-6.13).
         x_t1 = -l_at + v.torso_x_m + (0.0 if kind == "start" else -0.5 * L)
         x_t2 = -l_at + v.torso_x_m

@@ -1,0 +1,61 @@
+"""Sweep: reproducible candidates, the seed's ranking rule, resume without loss."""
+
+import csv
+import json
+
+import numpy as np
+
+from aaubot.gait.params import load_preset
+from aaubot.gait.sweep import candidate_values, rank_key, run_sweep
+
+
+def test_candidates_are_reproducible_and_in_range():
+    r = {"torso_x_m": (0.0, 0.2), "torso_y_m": (0.1, 0.2)}
+    a, b = candidate_values(r, 50, seed=4), candidate_values(r, 50, seed=4)
+    c = candidate_values(r, 50, seed=5)
+    assert all(np.array_equal(a[k], b[k]) for k in r)
+    assert not np.array_equal(a["torso_x_m"], c["torso_x_m"])
+    for k, (lo, hi) in r.items():
+        assert a[k].min() >= lo and a[k].max() <= hi
+        # Latin hypercube: every one of 50 equal bins holds exactly one candidate
+        bins = np.floor((a[k] - lo) / (hi - lo) * 50).astype(int)
+        assert sorted(bins) == list(range(50))
+
+
+def test_rank_key_is_margin_then_index_then_energy():
+    rows = [{"id": 0, "stability_margin_m": 0.050, "stability_index": 10, "energy_j": 5.0},
+            {"id": 1, "stability_margin_m": 0.05002, "stability_index": 12, "energy_j": 9.0},
+            {"id": 2, "stability_margin_m": 0.05002, "stability_index": 12, "energy_j": 4.0},
+            {"id": 3, "stability_margin_m": 0.060, "stability_index": 1, "energy_j": None}]
+    assert [r["id"] for r in sorted(rows, key=rank_key)] == [3, 2, 1, 0]
+
+
+def _params():
+    # few samples and a low control rate keep this quick; the logic is the same
+    return load_preset("static", {"eval_samples_per_step": 10, "control_rate_hz": 20.0,
+                                  "hold_time_s": 0.0})
+
+
+def test_sweep_then_resume_after_interruption(tmp_path):
+    p = _params()
+    full = run_sweep(p, 12, tmp_path / "full", seed=2, steps=1, progress=False,
+                     energy_top=3, plots=False)
+    assert full["evaluated"] == 12
+    assert full["best"] is None or full["best"]["feasible"]
+    rows_full = list(csv.DictReader((tmp_path / "full" / "candidates.csv").open()))
+    # simulate an interruption after 5 candidates: keep the header and 5 rows, resume
+    part = tmp_path / "part"
+    run_sweep(p, 12, part, seed=2, steps=1, progress=False, energy_top=0, plots=False)
+    lines = (part / "candidates.csv").read_text().splitlines()
+    (part / "candidates.csv").write_text("\n".join(lines[:6]) + "\n")
+    resumed = run_sweep(p, 12, part, seed=2, steps=1, progress=False, resume=True,
+                        energy_top=3, plots=False)
+    assert resumed["evaluated"] == 12
+    rows_res = sorted(csv.DictReader((part / "candidates.csv").open()), key=lambda r: int(r["id"]))
+    rows_full = sorted(rows_full, key=lambda r: int(r["id"]))
+    assert [r["stability_margin_m"] for r in rows_res] == [r["stability_margin_m"]
+                                                           for r in rows_full]
+    assert json.loads((part / "summary.json").read_text())["evaluated"] == 12
+    ranking = list(csv.DictReader((tmp_path / "full" / "ranking.csv").open()))
+    margins = [float(r["stability_margin_m"]) for r in ranking]
+    assert margins == sorted(margins, reverse=True)

@@ -50,15 +50,15 @@
       <inertia ixx="0.00789" iyy="0.0167" izz="0.0145" ixy="0" ixz="0" iyz="0" />
     </inertial>
     <visual name="right_foot_sole">
-      <origin xyz="-0.066 0 -0.117" rpy="0 0 0" />
+      <origin xyz="-0.0095 0 -0.117" rpy="0 0 0" />
       <geometry>
-        <box size="0.358 0.111 0.01" />
+        <box size="0.245 0.111 0.01" />
       </geometry>
     </visual>
     <collision name="right_foot_sole">
-      <origin xyz="-0.066 0 -0.117" rpy="0 0 0" />
+      <origin xyz="-0.0095 0 -0.117" rpy="0 0 0" />
       <geometry>
-        <box size="0.358 0.111 0.01" />
+        <box size="0.245 0.111 0.01" />
       </geometry>
     </collision>
   </link>
@@ -123,15 +123,15 @@
       <inertia ixx="0.00789" iyy="0.0167" izz="0.0145" ixy="0" ixz="0" iyz="0" />
     </inertial>
     <visual name="left_foot_sole">
-      <origin xyz="-0.066 0 -0.117" rpy="0 0 0" />
+      <origin xyz="-0.0095 0 -0.117" rpy="0 0 0" />
       <geometry>
-        <box size="0.358 0.111 0.01" />
+        <box size="0.245 0.111 0.01" />
       </geometry>
     </visual>
     <collision name="left_foot_sole">
-      <origin xyz="-0.066 0 -0.117" rpy="0 0 0" />
+      <origin xyz="-0.0095 0 -0.117" rpy="0 0 0" />
       <geometry>
-        <box size="0.358 0.111 0.01" />
+        <box size="0.245 0.111 0.01" />
       </geometry>
     </collision>
   </link>

@@ -49,8 +49,8 @@
                   <joint name="right_ankle_roll" type="hinge" axis="-1 0 0" range="-0.174532925199 0.261799387799" limited="true" armature="0.138" damping="2.0968" frictionloss="9.752" />
                   <inertial pos="-0.019 -0.01 -0.046" mass="2.75" diaginertia="0.00789 0.0167 0.0145" />
                   <geom name="right_foot_vis0" type="capsule" size="0.025" fromto="0 0 0 0.113 -0 -0.122" />
-                  <geom name="right_foot_sole" class="contact" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" />
-                  <geom name="right_foot_sole_vis" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" material="foot" />
+                  <geom name="right_foot_sole" class="contact" type="box" pos="-0.0095 0 -0.117" size="0.1225 0.0555 0.005" />
+                  <geom name="right_foot_sole_vis" type="box" pos="-0.0095 0 -0.117" size="0.1225 0.0555 0.005" material="foot" />
                   <site name="right_fts" pos="0 0 -0.06" size="0.02" rgba="1 0.3 0.1 1" group="4" />
                   <body name="right_toe_link" pos="0.113 -0 -0.122">
                     <joint name="right_toe" type="hinge" axis="0 1 0" range="-1.57079632679 0" limited="true" stiffness="50" damping="1" springref="0" />
@@ -86,8 +86,8 @@
                   <joint name="left_ankle_roll" type="hinge" axis="1 0 0" range="-0.174532925199 0.261799387799" limited="true" armature="0.138" damping="2.0968" frictionloss="9.752" />
                   <inertial pos="-0.019 0.01 -0.046" mass="2.75" diaginertia="0.00789 0.0167 0.0145" />
                   <geom name="left_foot_vis0" type="capsule" size="0.025" fromto="0 0 0 0.113 0 -0.122" />
-                  <geom name="left_foot_sole" class="contact" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" />
-                  <geom name="left_foot_sole_vis" type="box" pos="-0.066 0 -0.117" size="0.179 0.0555 0.005" material="foot" />
+                  <geom name="left_foot_sole" class="contact" type="box" pos="-0.0095 0 -0.117" size="0.1225 0.0555 0.005" />
+                  <geom name="left_foot_sole_vis" type="box" pos="-0.0095 0 -0.117" size="0.1225 0.0555 0.005" material="foot" />
                   <site name="left_fts" pos="0 0 -0.06" size="0.02" rgba="1 0.3 0.1 1" group="4" />
                   <body name="left_toe_link" pos="0.113 0 -0.122">
                     <joint name="left_toe" type="hinge" axis="0 1 0" range="-1.57079632679 0" limited="true" stiffness="50" damping="1" springref="0" />

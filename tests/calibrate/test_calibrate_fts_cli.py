@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -12,17 +11,7 @@ from aaubot.cli import main
 from aaubot.platform.calibration import CSV_COLUMNS, fit_calibration, read_rig_csv
 
 
-def _fresh_platform_parsers() -> None:
-    """aaubot.platform.commands caches the shared `decode` subparsers at module level, so
-    a second build_parser() in one process conflicts; clear it until its owner fixes it
-    (reported)."""
-    module = sys.modules.get("aaubot.platform.commands")
-    if module is not None and isinstance(getattr(module, "_SHARED", None), dict):
-        module._SHARED.clear()
-
-
 def run(capsys, *argv: str) -> tuple[int, str, str]:
-    _fresh_platform_parsers()
     code = main(list(argv))
     captured = capsys.readouterr()
     return code, captured.out, captured.err

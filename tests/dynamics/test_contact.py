@@ -56,9 +56,9 @@ def test_cop_limits_d14_d15():
     # a big pitch-down foot rotation asks for a moment beyond the heel edge
     st = FootState.make([0, 0, -pen], rpy_rad=[0.0, -0.5, 0.0])
     w = foot_wrench(st, P.SSP_L, "left")
-    # M_y = -x_cop F_z clipped at the heel: x_cop = heel_x = -0.358 m (description, D5)
-    assert w.moment_nm[1] == pytest.approx(0.358 * fz, rel=1e-12) and w.cop_clipped
-    assert w.cop_m[0] == pytest.approx(-0.358, rel=1e-12)
+    # M_y = -x_cop F_z clipped at the heel: x_cop = heel_x = -0.245 m (description, D5)
+    assert w.moment_nm[1] == pytest.approx(0.245 * fz, rel=1e-12) and w.cop_clipped
+    assert w.cop_m[0] == pytest.approx(-0.245, rel=1e-12)
     # the other way, the toe tip (+0.060 m) limits it
     w = foot_wrench(FootState.make([0, 0, -pen], rpy_rad=[0, 0.5, 0]), P.SSP_L, "left")
     assert w.moment_nm[1] == pytest.approx(-0.060 * fz, rel=1e-12)

@@ -95,7 +95,7 @@ class FootContactParameters:
     translational_weights: tuple[float, float, float] = (0.5, 0.2, 1.0)  # D.5, D.6
     rotational_weights: tuple[float, float, float] = (1.0, 1.0, 0.5)  # D.7, D.8
     friction_mu: float = 0.5  # D.16
-    heel_x_m: float = -0.358  # sole rear edge relative to the toe joint (description, D5)
+    heel_x_m: float = -0.245  # sole rear edge relative to the toe joint (description, D5)
     toe_tip_x_m: float = 0.060  # toe plate front edge relative to the toe joint (D5)
     heel_length_m: float = 0.03  # length of the heel edge that carries a heel strike (Y5)
     half_width_m: float = 0.0555  # d3 (D.15): half the sole width (D5)

@@ -14,8 +14,6 @@ import sys
 
 from aaubot.errors import ConfigError
 
-_SHARED: dict[str, argparse._SubParsersAction] = {}
-
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     _register_can(groups)
@@ -25,15 +23,17 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 
 def decode_subparsers(groups: dict[str, argparse._SubParsersAction]) \
         -> argparse._SubParsersAction:
-    """The ``aaubot platform decode`` device subparsers (created on first use)."""
-    if "decode" not in _SHARED:
+    """The ``aaubot platform decode`` device subparsers (created on first use, per parser:
+    kept in ``groups`` itself, so building a second parser in one process works)."""
+    key = "platform decode"
+    if key not in groups:
         p = groups["platform"].add_parser(
             "decode", help="decode a raw device capture (stdin) to JSON lines",
             description="Decode raw bytes from stdin to JSON lines; every bad frame is "
                         "reported with its offset.  Exit 0 when all errors were "
                         "recoverable, 2 when the input is unusable.")
-        _SHARED["decode"] = p.add_subparsers(dest="device", metavar="DEVICE", required=True)
-    return _SHARED["decode"]
+        groups[key] = p.add_subparsers(dest="device", metavar="DEVICE", required=True)
+    return groups[key]
 
 
 # ---- CAN / EPOS --------------------------------------------------------------------------

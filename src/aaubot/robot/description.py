@@ -489,7 +489,10 @@ def default_description() -> RobotDescription:
     """AAU-BOT1 as the seed specifies it (68.46 kg without the 14 motor bodies)."""
     foot = FootGeometry(
         toe_joint_m=_neg(A2),
-        heel_x_m=-0.113 - 0.132,  # equivalent-box length 0.226 m centred at the foot CoM
+        # Heel 0.245 m behind the toe joint (x = 0.113 m in the foot frame): the equivalent
+        # box of the foot inertia (0.226 m long) centred at the foot CoM, 0.132 m behind the
+        # toe joint (b_2), ends 0.245 m behind it (D5).
+        heel_x_m=0.113 - 0.245,
         sole_width_m=0.111,  # equivalent-box width of the Table C.2 foot inertia
         toe_length_m=0.060,
         plate_thickness_m=0.01,

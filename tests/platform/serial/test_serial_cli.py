@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 from aaubot.cli import main
 from aaubot.platform.serial.lorenz import LorenzCommand, Telegram, encode_sosm_frame
@@ -11,11 +10,6 @@ from aaubot.platform.serial.throughput import measure_fts_streams
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
-    # aaubot.platform.commands caches its shared `decode` subparsers per process; clear it
-    # so that several main() calls in one test process work (reported to its owner)
-    module = sys.modules.get("aaubot.platform.commands")
-    if module is not None and isinstance(getattr(module, "_SHARED", None), dict):
-        module._SHARED.clear()
     code = main(list(argv))
     out = capsys.readouterr()
     return code, out.out, out.err

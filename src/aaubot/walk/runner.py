@@ -1,0 +1,398 @@
+"""One walk: plan the gait, build the robot and the controllers, run the loop, log, judge.
+
+:func:`run_walk` is what ``aaubot walk`` calls.  The loop is the robot-I/O control loop of
+:mod:`aaubot.control.loop`; everything else here (ground truth, pushes, video frames) is
+instrumentation of the virtual robot and stays outside the controllers.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aaubot.control.loop import ControlLoop
+from aaubot.control.posture import ImbalanceMeter
+from aaubot.control.reference import Trajectory
+from aaubot.control.supervisor import Supervisor, SupervisorConfig
+from aaubot.errors import ConfigError
+from aaubot.robot.joints import N_JOINTS
+from aaubot.robot.wiring import N_MOTORS
+from aaubot.walk.config import apply_floor_friction, build_tree, sim_config
+from aaubot.walk.truth import TruthObserver, has_fallen, margin_in_phase
+
+GAIT_PRESETS = {"static": "static", "dynamic": "dynamic"}
+"""``--gait`` names -> gait presets (any other preset name or TOML path is passed through)."""
+STRATEGIES = ("B", "A")
+
+
+@dataclass(frozen=True)
+class Push:
+    """An impulse (N s) on the torso at a time (s), horizontal, ``direction_deg`` from +x."""
+
+    impulse_n_s: float
+    time_s: float
+    direction_deg: float = 0.0
+
+    @classmethod
+    def parse(cls, text: str) -> Push:
+        """``IMPULSE@TIME[:DIR]``, DIR = x, -x, y, -y or degrees from +x (default x)."""
+        try:
+            imp, rest = text.split("@", 1)
+            when, _, d = rest.partition(":")
+            named = {"x": 0.0, "+x": 0.0, "-x": 180.0, "y": 90.0, "+y": 90.0, "-y": -90.0}
+            direction = named[d] if d in named else float(d) if d else 0.0
+            p = cls(float(imp), float(when), direction)
+        except (ValueError, KeyError):
+            raise ConfigError(f"--push {text!r}: expected IMPULSE@TIME[:DIR] (N s, s, "
+                              "x|-x|y|-y|degrees)") from None
+        if not (p.impulse_n_s >= 0 and p.time_s >= 0 and math.isfinite(p.impulse_n_s)):
+            raise ConfigError(f"--push {text!r}: impulse and time must be >= 0")
+        return p
+
+
+@dataclass
+class WalkOptions:
+    gait: str = "static"
+    steps: int = 4
+    strategy: str = "B"
+    pushes: list[Push] = field(default_factory=list)
+    assignments: dict[str, str] = field(default_factory=dict)
+    out: Path | None = None
+    backend: str = "sim"
+    emulate: bool = False
+    video: bool = True
+    plots: bool = True
+    mcap: bool = True
+    progress: bool = True
+    stop_on_fall: bool = True
+    seconds: float | None = None  # run this long instead of the whole trajectory
+
+
+@dataclass
+class WalkLog:
+    """Per-tick arrays of one walk (ticks run = ``n``)."""
+
+    n: int
+    time_s: np.ndarray
+    q_true: np.ndarray
+    q_meas: np.ndarray
+    q_cmd: np.ndarray
+    q_ref: np.ndarray
+    zmp_true: np.ndarray
+    zmp_est: np.ndarray
+    zmp_ref: np.ndarray
+    com_true: np.ndarray
+    margin_m: np.ndarray
+    phase_obs: np.ndarray
+    phase_true: np.ndarray
+    phase_plan: np.ndarray
+    current_a: np.ndarray
+    cmd_mode: np.ndarray
+    cmd_position: np.ndarray
+    cmd_current: np.ndarray
+    fts: np.ndarray  # (n, 12) right F, M, left F, M (sensor frame)
+    imu: np.ndarray  # (n, 10) quat, gyro, acc
+    fz_true: np.ndarray  # (n, 2)
+    toe_x: np.ndarray  # (n, 2) true toe-joint x, right and left
+    torso_offset: np.ndarray  # (n, 2)
+    compute_s: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int) -> WalkLog:
+        f = lambda *s: np.full((n, *s), np.nan)  # noqa: E731
+        return cls(0, f(), f(N_JOINTS), f(N_JOINTS), f(N_JOINTS), f(N_JOINTS), f(2), f(2),
+                   f(2), f(3), f(), np.zeros(n, int), np.zeros(n, int), np.zeros(n, int),
+                   f(N_MOTORS), np.zeros((n, N_MOTORS), np.int8), f(N_MOTORS), f(N_MOTORS),
+                   f(12), f(10), f(2), f(2), f(2), f())
+
+    def trimmed(self) -> WalkLog:
+        kw = {k: (v[: self.n] if isinstance(v, np.ndarray) else v)
+              for k, v in self.__dict__.items()}
+        return WalkLog(**kw)
+
+
+@dataclass
+class WalkResult:
+    summary: dict
+    log: WalkLog
+    reference: Trajectory
+    trips: list
+    artefacts: dict
+
+
+def plan_reference(tree: dict, gait: str, steps: int) -> tuple[Trajectory, dict]:
+    """The gait plan at the control period, in the robot frame."""
+    from aaubot.gait.plan import plan
+
+    if steps < 0:
+        raise ConfigError(f"--steps must be >= 0, got {steps}")
+    period = float(tree["control"]["loop"]["period_s"])
+    preset = GAIT_PRESETS.get(gait, gait)
+    overrides = dict(tree["gait"])
+    overrides.setdefault("control_rate_hz", 1.0 / period)
+    g = plan(preset, steps=steps, overrides=overrides)
+    if abs(g.period_s - period) > 1e-9:
+        raise ConfigError(f"gait period {g.period_s} s differs from the control period "
+                          f"{period} s (set gait.control_rate_hz)")
+    scores = g.meta.get("scores", {})
+    tr = Trajectory.from_arrays(period, g.q_rad, g.zmp_m, g.gcom_m, g.phases,
+                                name=f"{preset} x {steps}", notes={"gait": scores})
+    settle = float(tree["walk"]["settle_s"])
+    if settle > 0:
+        k = int(round(settle / period))
+        tr = Trajectory(period, np.vstack([np.tile(tr.q_rad[0], (k, 1)), tr.q_rad]),
+                        np.vstack([np.zeros((k, N_JOINTS)), tr.qd_rad_s]),
+                        np.vstack([np.tile(tr.zmp_m[0], (k, 1)), tr.zmp_m]),
+                        np.vstack([np.tile(tr.gcom_m[0], (k, 1)), tr.gcom_m]),
+                        np.concatenate([np.full(k, tr.phase_index[0]), tr.phase_index]),
+                        tr.name, tr.notes)
+    return tr, scores
+
+
+def make_controller(strategy: str, tree: dict):
+    if strategy == "B":
+        from aaubot.control.strategy_b import StrategyB
+
+        return StrategyB(tree["control"])
+    if strategy == "A":
+        from aaubot.control.strategy_a import StrategyA
+
+        return StrategyA(tree["control"])
+    raise ConfigError(f"--strategy {strategy!r}: choose B or A")
+
+
+def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
+    if backend == "sim":
+        from aaubot.sim.robot import VirtualRobot
+
+        cfg, desc = sim_config(tree)
+        robot = VirtualRobot(cfg, q0, desc=desc)
+        apply_floor_friction(robot, float(tree["sim"]["floor_friction"]))
+        return robot
+    if backend == "platform":
+        try:
+            from aaubot.platform import robotio as platform_robotio  # noqa: F401
+        except ImportError:
+            raise ConfigError("--backend platform is not available yet: the platform's "
+                              "shared-memory RobotIO (aaubot.platform.robotio) does not "
+                              "exist in this build; use --backend sim") from None
+        factory = getattr(platform_robotio, "make_robotio", None)
+        if factory is None:
+            raise ConfigError("aaubot.platform.robotio has no make_robotio(); the platform "
+                              "backend cannot be built")
+        return factory(tree, q0, emulate=emulate)
+    raise ConfigError(f"--backend {backend!r}: choose sim or platform")
+
+
+def bare_sim_rtf(tree: dict, q0: np.ndarray, seconds: float = 2.0) -> float:
+    """Real-time factor of the simulator alone (hold command, no controller), same process."""
+    from aaubot.sim.robot import VirtualRobot, position_command
+
+    cfg, desc = sim_config(tree)
+    robot = VirtualRobot(cfg, q0, desc=desc)
+    robot.write(position_command(q0))
+    n = max(1, int(round(seconds / cfg.control_period_s)))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        robot.step()
+    wall = time.perf_counter() - t0
+    return n * cfg.control_period_s / wall
+
+
+def run_walk(opts: WalkOptions) -> WalkResult:
+    """Plan, run, judge; artefacts written to ``opts.out`` when given."""
+    from aaubot.walk.summary import summarize
+
+    if opts.strategy not in STRATEGIES:
+        raise ConfigError(f"--strategy {opts.strategy!r}: choose B or A")
+    tree = build_tree(opts.assignments)
+    reference, gait_scores = plan_reference(tree, opts.gait, opts.steps)
+    ticks = reference.n if opts.seconds is None else int(round(opts.seconds / reference.period_s))
+    robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
+    controller = make_controller(opts.strategy, tree)
+    supervisor = Supervisor(SupervisorConfig.from_dict(tree["control"]["supervisor"]))
+    loop = ControlLoop(robot, controller, supervisor, reference)
+    loop.reset()
+    w = tree["walk"]
+    sim = opts.backend == "sim"
+    truth = TruthObserver(robot, float(w["support_force_n"]), reference.phase(0)) if sim else None
+    log = WalkLog.empty(ticks)
+    meter = ImbalanceMeter(reference.period_s,
+                           float(tree["control"]["load_sharing"]["imbalance_window_s"]),
+                           float(tree["control"]["load_sharing"]["imbalance_floor_fraction"]))
+    pushes = sorted(opts.pushes, key=lambda p: p.time_s)
+    push_ticks = max(1, int(round(float(w["push_duration_s"]) / reference.period_s)))
+    torso_body = None
+    if sim:
+        names = [lk.name for lk in robot.desc.links]
+        torso_body = int(robot.index.link_body[names.index("torso")])
+    active_push: list = []
+    fall = {"tick": None, "why": None}
+    video = _VideoWriter.open(opts, w, robot) if (sim and opts.video and opts.out) else None
+    every_frame = max(1, int(round(1.0 / (float(w["video_fps"]) * reference.period_s))))
+    bar = _progress(ticks, opts.progress)
+    wall_hooks = [0.0]
+
+    def hook(k: int, snap, cmd) -> bool:
+        t_h = time.perf_counter()
+        i = k
+        log.n = i + 1
+        d = getattr(controller, "diag", None)
+        log.time_s[i] = snap.time_s
+        log.q_meas[i] = snap.joint_position_rad
+        log.current_a[i] = snap.motor_current_a
+        log.fts[i, :3], log.fts[i, 3:6] = snap.fts_right.force_n, snap.fts_right.moment_nm
+        log.fts[i, 6:9], log.fts[i, 9:] = snap.fts_left.force_n, snap.fts_left.moment_nm
+        log.imu[i, :4], log.imu[i, 4:7] = snap.imu.orientation_wxyz, snap.imu.rate_of_turn_rad_s
+        log.imu[i, 7:] = snap.imu.acceleration_m_s2
+        log.cmd_mode[i], log.cmd_position[i] = cmd.mode, cmd.position_rad
+        log.cmd_current[i] = cmd.current_a
+        ref = reference.sample(k)
+        log.q_ref[i], log.zmp_ref[i], log.phase_plan[i] = ref.q_rad, ref.zmp_m, ref.phase.value
+        if d is not None:
+            log.q_cmd[i] = d.q_cmd_rad if d.q_cmd_rad is not None else ref.q_rad
+            if d.zmp is not None and d.zmp.zmp_m is not None:
+                log.zmp_est[i] = d.zmp.zmp_m
+            log.phase_obs[i] = d.phase.value
+            log.torso_offset[i] = d.torso_offset_rad
+        meter.update(snap.motor_current_a)
+        stop = False
+        if truth is not None:
+            ts = truth.sample()  # state after this tick's step
+            log.q_true[i] = ts.q_rad
+            log.com_true[i] = ts.com_m
+            log.phase_true[i] = ts.phase.value
+            log.fz_true[i] = (ts.fz_n["right"], ts.fz_n["left"])
+            log.toe_x[i] = (ts.sole_pose["right"][0][0], ts.sole_pose["left"][0][0])
+            if ts.zmp_m is not None:
+                log.zmp_true[i] = ts.zmp_m
+                m = margin_in_phase(ts, reference.phase(k + 1))
+                log.margin_m[i] = np.nan if m is None else m
+            why = has_fallen(ts, float(w["fall_min_base_height_m"]),
+                             float(w["fall_max_torso_tilt_deg"]))
+            if why is not None and fall["tick"] is None:
+                fall["tick"], fall["why"] = i, why
+                stop = opts.stop_on_fall
+            # pushes: a horizontal force J / duration on the torso for `push_ticks` periods
+            t_next = (k + 1) * reference.period_s
+            while pushes and pushes[0].time_s <= t_next + 1e-12:
+                p = pushes.pop(0)
+                a = math.radians(p.direction_deg)
+                f = p.impulse_n_s / (push_ticks * reference.period_s)
+                active_push.append([np.array([f * math.cos(a), f * math.sin(a), 0.0]), push_ticks])
+            total = np.zeros(3)
+            for ap in active_push:
+                total += ap[0]
+                ap[1] -= 1
+            active_push[:] = [ap for ap in active_push if ap[1] >= 0]
+            robot.data.xfrc_applied[torso_body, :3] = total
+            if video is not None and k % every_frame == 0:
+                video.frame(robot)
+        if bar is not None:
+            bar.update(1)
+        wall_hooks[0] += time.perf_counter() - t_h
+        return stop
+
+    t0 = time.perf_counter()
+    try:
+        result = loop.run(ticks=ticks, on_tick=hook)
+    finally:
+        if bar is not None:
+            bar.close()
+        if video is not None:
+            video.close()
+        robot.close()
+    wall = time.perf_counter() - t0
+    log.compute_s[: result.ticks] = result.compute_s
+    log = log.trimmed()
+    rtf_bare = bare_sim_rtf(tree, reference.q_rad[0]) if sim else None
+    timing = {"wall_s": wall, "instrumentation_s": wall_hooks[0],
+              "loop_wall_s": wall - wall_hooks[0], "bare_sim_rtf": rtf_bare,
+              "compute_ms": result.compute_percentiles_ms()}
+    summary = summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
+                        gait_scores)
+    artefacts: dict = {}
+    if opts.out is not None:
+        from aaubot.walk.artefacts import write_artefacts
+
+        artefacts = write_artefacts(opts.out, summary, log, reference, tree, opts, video)
+        summary["artefacts"] = artefacts
+        (Path(opts.out) / "summary.json").write_text(_json(summary))
+    return WalkResult(summary, log, reference, [t.to_json() for t in supervisor.log], artefacts)
+
+
+def _json(obj) -> str:
+    import json
+
+    return json.dumps(obj, indent=2, allow_nan=False) + "\n"
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="walk", unit="tick", file=sys.stderr, mininterval=1.0,
+                leave=False)
+
+
+class _VideoWriter:
+    """MP4 of the walk through the simulator's offscreen renderer; records why not when
+    rendering is unavailable (no EGL) and lets the walk finish."""
+
+    def __init__(self, path: Path, renderer, writer):
+        self.path, self.renderer, self.writer = path, renderer, writer
+        self.frames = 0
+        self.skipped: str | None = None
+
+    @classmethod
+    def open(cls, opts: WalkOptions, w: dict, robot) -> _VideoWriter:
+        path = Path(opts.out) / "walk.mp4"
+        try:
+            import imageio.v2 as imageio
+
+            from aaubot.viz.render import OffscreenRenderer
+
+            path.parent.mkdir(parents=True, exist_ok=True)
+            renderer = OffscreenRenderer(robot.model, int(w["video_width"]),
+                                         int(w["video_height"]))
+            writer = imageio.get_writer(path, fps=float(w["video_fps"]), codec="libx264",
+                                        quality=7, macro_block_size=8)
+            return cls(path, renderer, writer)
+        except Exception as exc:  # noqa: BLE001 - any rendering failure: no video, walk on
+            v = cls(path, None, None)
+            v.skipped = f"{type(exc).__name__}: {exc}"
+            return v
+
+    def frame(self, robot) -> None:
+        if self.renderer is None:
+            return
+        try:
+            from aaubot.viz.render import overlay_of
+
+            gt = robot.ground_truth()
+            self.writer.append_data(self.renderer.render(robot.data, overlay_of(robot),
+                                                         gt.com_m))
+            self.frames += 1
+        except Exception as exc:  # noqa: BLE001
+            self.skipped = f"rendering failed after {self.frames} frames: {exc}"
+            self.close()
+
+    def close(self) -> None:
+        if self.writer is not None:
+            try:
+                self.writer.close()
+            finally:
+                self.writer = None
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+
+__all__ = ["GAIT_PRESETS", "Push", "WalkLog", "WalkOptions", "WalkResult", "bare_sim_rtf",
+           "make_controller", "make_robot", "plan_reference", "run_walk"]

@@ -1,0 +1,123 @@
+"""Ground truth of a walk on the virtual robot: true support phase, support polygon, fall.
+
+Only the simulator knows these; the controllers never see them.
+
+* **True phase** (the reference for the phase observer): from the floor contacts of each
+  foot (:meth:`VirtualRobot.contact_forces`).  A foot is *loaded* when the floor pushes it
+  with more than ``support_force_n``; it stands *on its toe* when every contact point lies
+  ahead of its toe joint (toe plate only), *on its heel* when every point lies within 3 cm
+  of the heel; the rear foot is the one whose toe joint has the smaller x (2 cm margin,
+  held while side by side).  The phase names follow eq. 5.35 / 7.42 with the project's
+  rear-foot convention (:mod:`aaubot.control.phase_observer`).
+* **Support polygon** of a phase at the true foot poses (:mod:`aaubot.kinematics.support`)
+  and the stability margin of the true ZMP in it (eq. 6.1-6.3).
+* **Fall**: the pelvis below ``fall_min_base_height_m`` or the torso's z axis more than
+  ``fall_max_torso_tilt_deg`` from vertical.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aaubot.dynamics.phases import SupportPhase
+from aaubot.kinematics.support import stability_margin, support_polygon
+from aaubot.robot.joints import Joint
+
+TOE = {"right": Joint.RIGHT_TOE, "left": Joint.LEFT_TOE}
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    time_s: float
+    zmp_m: np.ndarray | None  # (2,)
+    com_m: np.ndarray  # (3,)
+    base_height_m: float
+    torso_tilt_rad: float
+    phase: SupportPhase
+    sole_pose: dict  # side -> (position (3,), rotation (3, 3))
+    toe_rad: dict  # side -> float
+    fz_n: dict  # side -> float
+    q_rad: np.ndarray  # (19,)
+
+
+class TruthObserver:
+    """Reads the simulator every tick; keeps the rear-foot hysteresis of the true phase."""
+
+    def __init__(self, robot, support_force_n: float = 30.0, initial: SupportPhase =
+                 SupportPhase.DSP_L):
+        self.robot = robot
+        self.support_force_n = float(support_force_n)
+        idx = robot.index
+        names = [lk.name for lk in robot.desc.links]
+        self._foot_body = {s: int(idx.link_body[names.index(f"{s}_foot")]) for s in TOE}
+        self._torso_body = int(idx.link_body[names.index("torso")])
+        self._heel_x = robot.desc.foot.heel_x_m - robot.desc.foot.toe_joint_m[0]
+        self.reset(initial)
+
+    def reset(self, initial: SupportPhase = SupportPhase.DSP_L) -> None:
+        self.phase = SupportPhase.parse(initial)
+        self._rear = self.phase.side
+
+    def sample(self) -> TruthSample:
+        r = self.robot
+        gt = r.ground_truth()
+        contacts = r.contact_forces()
+        d = r.data
+        sole, toe, fz, flags = {}, {}, {}, {}
+        for side in TOE:
+            p_toe = gt.joint_axis_position_m[TOE[side].index]
+            R = d.xmat[self._foot_body[side]].reshape(3, 3).copy()
+            sole[side] = (p_toe.copy(), R)
+            toe[side] = float(gt.joint_position_rad[TOE[side].index])
+            f = sum((c[1][2] for c in contacts[side]), 0.0)
+            fz[side] = float(f)
+            loaded = f > self.support_force_n
+            xs = [float(R[:, 0] @ (c[0] - p_toe)) for c in contacts[side] if c[1][2] > 1e-3]
+            on_toe = loaded and len(xs) > 0 and min(xs) > -0.005
+            on_heel = loaded and len(xs) > 0 and max(xs) < self._heel_x + 0.03
+            flags[side] = (loaded, on_toe, on_heel)
+        xr, xl = sole["right"][0][0], sole["left"][0][0]
+        if self._rear == "left" and xl > xr + 0.02:
+            self._rear = "right"
+        elif self._rear == "right" and xr > xl + 0.02:
+            self._rear = "left"
+        lr, ll = flags["right"][0], flags["left"][0]
+        if lr and ll:
+            rear = self._rear
+            front = "left" if rear == "right" else "right"
+            suffix = ("_TH" if flags[front][2] else "_T") if flags[rear][1] else ""
+            self.phase = SupportPhase[f"DSP_{rear[0].upper()}{suffix}"]
+        elif lr or ll:
+            side = "right" if lr else "left"
+            self.phase = SupportPhase[f"SSP_{side[0].upper()}{'_T' if flags[side][1] else ''}"]
+        Rt = d.xmat[self._torso_body].reshape(3, 3)
+        tilt = float(np.arccos(np.clip(Rt[2, 2], -1.0, 1.0)))
+        return TruthSample(gt.time_s, None if gt.zmp_m is None else gt.zmp_m[:2].copy(),
+                           gt.com_m.copy(), float(gt.base_position_m[2]), tilt, self.phase,
+                           sole, toe, fz, gt.joint_position_rad.copy())
+
+
+def margin_in_phase(sample: TruthSample, phase: SupportPhase, desc=None,
+                    with_toes: bool = True) -> float | None:
+    """Stability margin (m) of the true ZMP in ``phase``'s support polygon at the true foot
+    poses (None without a ZMP)."""
+    if sample.zmp_m is None:
+        return None
+    poly = support_polygon(phase, sample.sole_pose["right"], sample.sole_pose["left"],
+                           sample.toe_rad["right"], sample.toe_rad["left"], with_toes, desc)
+    return float(stability_margin(poly, sample.zmp_m[None, :])[0])
+
+
+def has_fallen(sample: TruthSample, min_base_height_m: float, max_torso_tilt_deg: float
+               ) -> str | None:
+    if sample.base_height_m < min_base_height_m:
+        return f"pelvis at {sample.base_height_m:.3f} m < {min_base_height_m} m"
+    if np.degrees(sample.torso_tilt_rad) > max_torso_tilt_deg:
+        return (f"torso tilted {np.degrees(sample.torso_tilt_rad):.1f} deg > "
+                f"{max_torso_tilt_deg} deg")
+    return None
+
+
+__all__ = ["TruthObserver", "TruthSample", "has_fallen", "margin_in_phase"]

@@ -17,6 +17,11 @@ limited to what the joints can still lean from their planned angle within Table 
 ``joint_margin_deg``): the bounds of eq. 7.39-7.41, 0.087 m forward and 0.0018 m back in x,
 0.024 m / 0.020 m in y for the upright torso.  The integrator stops while the output sits
 on a bound (anti-windup).  The output is the pair of torso angle offsets (rad).
+
+The error is low-passed first (time constant ``filter_time_constant_s``): the ZMP of the
+FTS carries every tick's dynamics, and leaning the torso *fast* moves the ZMP the other way
+(the reaction of its angular acceleration, seed 8.2), so the loop must act only on the
+slow part of the error (deviation K4).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ class ZmpPIConfig:
     torso_com_distance_m: float = 0.3415
     total_mass_kg: float = 68.46
     joint_margin_rad: float = np.radians(1.0)
+    filter_time_constant_s: float = 0.5
 
     @classmethod
     def from_dict(cls, zmp: dict, torso: dict, desc: RobotDescription | None = None
@@ -47,7 +53,8 @@ class ZmpPIConfig:
         return cls(float(zmp["p_gain"]), float(zmp["i_gain_per_s"]), float(torso["mass_kg"]),
                    float(np.linalg.norm(np.asarray(torso["com_offset_m"], dtype=float))),
                    desc.total_mass_kg if total == "description" else float(total),
-                   np.radians(float(zmp["joint_margin_deg"])))
+                   np.radians(float(zmp["joint_margin_deg"])),
+                   float(zmp["filter_time_constant_s"]))
 
 
 class ZmpPIController:
@@ -58,6 +65,8 @@ class ZmpPIController:
         self.config = config or ZmpPIConfig()
         self.period_s = float(period_s)
         desc = desc or default_description()
+        tau = self.config.filter_time_constant_s
+        self._alpha = self.period_s / (tau + self.period_s)
         self.lever_m = self.config.torso_com_distance_m * self.config.torso_mass_kg \
             / self.config.total_mass_kg  # |b_t| m_t / M  (eq. 7.39)
         m = self.config.joint_margin_rad
@@ -69,6 +78,7 @@ class ZmpPIController:
     def reset(self) -> None:
         self.integral_m_s = np.zeros(2)
         self.shift_m = np.zeros(2)
+        self.error_m: list[float] | None = None  # low-passed error (torso heading frame)
 
     def bounds(self, roll_plan_rad: float, pitch_plan_rad: float
                ) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -95,7 +105,12 @@ class ZmpPIController:
             rx, ry = zmp_ref_m.tolist()
             ex_, ey_ = zmp_est_m.tolist()
             dx, dy = rx - ex_, ry - ey_
-            e = (c * dx + s * dy, -s * dx + c * dy)
+            raw = (c * dx + s * dy, -s * dx + c * dy)
+            if self.error_m is None:
+                self.error_m = list(raw)
+            a = self._alpha
+            self.error_m = [self.error_m[i] + a * (raw[i] - self.error_m[i]) for i in (0, 1)]
+            e = self.error_m
             out = []
             for i, (lo, hi) in enumerate((bx, by)):
                 integ = self.integral_m_s[i] + e[i] * self.period_s

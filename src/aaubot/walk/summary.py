@@ -1,7 +1,8 @@
 """The figures of one walk (``summary.json``), each defined once here.
 
-* ``steps_completed``: planned touchdowns (single -> double support in the plan) reached
-  before a fall.
+* ``steps_completed``: full steps whose touchdown (single -> double support in the plan)
+  was reached before a fall; the plan's first and last touchdowns end the start and stop
+  half steps and are counted in ``details.touchdowns_completed`` only.
 * ``fell``: the fall criterion of :mod:`aaubot.walk.truth` (pelvis height, torso tilt).
 * ``distance_m``: forward travel of the midpoint of the two toe joints (ground truth).
 * ``duration_s``: simulated time run.
@@ -60,7 +61,8 @@ def summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
     rows = _rows_until(log, fall_tick)
     td = reference.touchdown_ticks()
     last = log.n - 1 if fall_tick is None else fall_tick
-    steps_completed = int(np.count_nonzero(td <= last))
+    touchdowns = int(np.count_nonzero(td <= last))
+    steps_completed = max(0, min(touchdowns - 1, opts.steps))
     e = np.degrees(log.q_true[rows][:, ACT] - log.q_cmd[rows][:, ACT])
     eg = np.degrees(log.q_true[rows][:, ACT] - log.q_ref[rows][:, ACT])
     ok = np.all(np.isfinite(e), axis=1)
@@ -98,6 +100,7 @@ def summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
         "gait": opts.gait, "steps_planned": opts.steps, "strategy": opts.strategy,
         "backend": opts.backend,
         "touchdowns_planned": int(len(td)),
+        "touchdowns_completed": touchdowns,
         "fall": None if fall_tick is None else {"time_s": float((fall_tick + 1) * period),
                                                 "why": fall["why"]},
         "fall_criterion": {"min_base_height_m": w["fall_min_base_height_m"],

@@ -224,7 +224,7 @@ class EposDriver:
             for m in link.motors:
                 node = canopen.RemoteNode(m.node_id, load_object_dictionary(m.node_id))
                 node.sdo.RESPONSE_TIMEOUT = self.config.sdo_timeout_s
-                node.sdo.MAX_RETRIES = 0
+                node.sdo.MAX_RETRIES = 1  # one attempt (canopen counts attempts, not retries)
                 link.network.add_node(node)
                 node.emcy.add_callback(self._emcy_callback(link.number, m.node_id))
             if isinstance(link.bus, SimCanEndpoint):

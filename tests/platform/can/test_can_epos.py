@@ -1,0 +1,262 @@
+"""EPOS emulator and driver: SDO configuration, state machine, cycle, faults -> safe state."""
+
+from __future__ import annotations
+
+import struct
+
+import can
+import canopen
+import numpy as np
+import pytest
+
+from aaubot.errors import DeviceError
+from aaubot.platform.can.epos_driver import DriverConfig, EposDriver, FaultReason
+from aaubot.platform.can.epos_emulator import (
+    AmplifierDemand,
+    EmulatedBusNodes,
+    EposEmulator,
+    SimpleMotorBackend,
+)
+from aaubot.platform.can.od import DriveState, EmcyCode, Obj, load_object_dictionary
+from aaubot.platform.can.plan import PdoPlan
+from aaubot.platform.can.selftest import EmulatedCanPlatform, run_throughput_test
+from aaubot.platform.can.simbus import SimCanEndpoint
+from aaubot.platform.can.units import joint_units
+from aaubot.robot.joints import Joint
+from aaubot.robot.wiring import MOTORS_BY_INDEX
+from aaubot.robotio.interface import AmplifierMode
+
+BUS1 = [m for m in MOTORS_BY_INDEX if m.can_bus == 1]  # waist: nodes 0x0F, 0x10, 0x11
+
+
+@pytest.fixture
+def virtual_bus1(request):
+    """Bus 1's three emulated amplifiers and a driver on a python-can virtual bus."""
+    channel = f"epos-{request.node.name}"
+    emu_bus = can.Bus(interface="virtual", channel=channel)
+    drv_bus = can.Bus(interface="virtual", channel=channel)
+    emus = [EposEmulator(m.node_id, SimpleMotorBackend(m.joint)) for m in BUS1]
+    group = EmulatedBusNodes(emu_bus, emus)
+    yield drv_bus, emus, group
+    group.close()
+    emu_bus.shutdown()
+    drv_bus.shutdown()
+
+
+def test_driver_configures_by_sdo_on_virtual_bus(virtual_bus1):
+    drv_bus, emus, _ = virtual_bus1
+    plan = PdoPlan.preset("all", AmplifierMode.POSITION)
+    drv = EposDriver({1: drv_bus}, DriverConfig(plan=plan, max_following_error_qc=1234))
+    drv.configure()
+    for e, m in zip(emus, BUS1, strict=True):
+        assert e.nmt_state == "PRE-OPERATIONAL"
+        assert e.mode is AmplifierMode.POSITION
+        assert e._stored(int(Obj.MAX_FOLLOWING_ERROR)) == 1234
+        assert (e.gains.kp, e.gains.ki, e.gains.kd) == (100, 10, 200)  # seed Table 7.1
+        # RxPDO1 listens to the joint's command frame, mapping ends with 0x2062 (32 bit)
+        frame = plan.command_frame_of(m.joint)
+        assert e._stored(0x1400, 1) & 0x7FF == frame.cob_id
+        n = e._stored(0x1600, 0)
+        assert e._stored(0x1600, n) == (0x2062 << 16) | 32
+        # TxPDO1/2 enabled, synchronous every SYNC; TxPDO3 disabled (plan "all")
+        assert e._stored(0x1800, 2) == 1 and not e._stored(0x1800, 1) & (1 << 31)
+        assert e._stored(0x1802, 1) & (1 << 31)
+        u = joint_units(m.joint)
+        assert e._stored(0x607D, 2) == max(u.position_qc(-0.0), u.position_qc(
+            np.radians(56 if m.joint == Joint.WAIST_PITCH else
+                       {Joint.WAIST_YAW: 28, Joint.WAIST_ROLL: 11}[m.joint])))
+    drv.start()
+    assert all(e.state == DriveState.OPERATION_ENABLED for e in emus)
+    for _ in range(5):
+        drv.begin_cycle()
+        assert drv.wait_samples(1.0)  # generous: virtual bus threads on a loaded machine
+        record = drv.end_cycle()
+        drv.send_commands()
+    assert record.fresh[[m.index for m in BUS1]].all()
+    drv.close()
+
+
+def test_state_machine_by_sdo(virtual_bus1):
+    drv_bus, emus, _ = virtual_bus1
+    net = canopen.Network(drv_bus)
+    net.notifier = can.Notifier(drv_bus, net.listeners, 0.1)
+    node = net.add_node(canopen.RemoteNode(0x0F, load_object_dictionary(0x0F)))
+    e = emus[0]
+    sdo = node.sdo
+    assert DriveState.from_statusword(sdo[Obj.STATUSWORD].raw) == DriveState.SWITCH_ON_DISABLED
+    sdo[Obj.CONTROLWORD].raw = 0x0006  # shutdown
+    assert e.state == DriveState.READY_TO_SWITCH_ON
+    sdo[Obj.CONTROLWORD].raw = 0x0007  # switch on
+    assert e.state == DriveState.SWITCHED_ON
+    sdo[Obj.CONTROLWORD].raw = 0x000F  # enable operation
+    assert (sdo[Obj.STATUSWORD].raw & 0x6F) == 0x27  # PROTOCOLS.md "operation enabled"
+    sdo[Obj.CONTROLWORD].raw = 0x0002  # quick stop
+    assert e.state == DriveState.QUICK_STOP_ACTIVE
+    sdo[Obj.CONTROLWORD].raw = 0x0000  # disable voltage
+    assert e.state == DriveState.SWITCH_ON_DISABLED
+    sdo[Obj.MODES_OF_OPERATION].raw = -3
+    assert sdo[Obj.MODES_OF_OPERATION_DISPLAY].raw == -3
+    with pytest.raises(canopen.SdoAbortedError):
+        sdo[Obj.MODES_OF_OPERATION].raw = 7  # interpolated position: not emulated
+    e.fault(EmcyCode.GENERIC)
+    assert e.state == DriveState.FAULT
+    sdo[Obj.CONTROLWORD].raw = 0x0080  # fault reset (rising edge of bit 7)
+    assert e.state == DriveState.SWITCH_ON_DISABLED
+    net.notifier.stop(1.0)
+
+
+def test_backend_position_loop_tracks_a_step():
+    # Seed Table 7.1 gains on the arm motor: a 200 qc step settles without overshooting
+    # the 2000 qc following-error window, and ends within 2 qc (integral action).
+    b = SimpleMotorBackend(Joint.LEFT_SHOULDER_PITCH)
+    d = AmplifierDemand(True, AmplifierMode.POSITION, position_qc=200.0, current_limit_ma=5000)
+    peak = 0
+    for _ in range(500):
+        s = b.step(d)
+        peak = max(peak, s.position_qc)
+    assert abs(s.position_qc - 200) <= 2
+    assert peak < 200 + 2000
+
+
+def _platform(plan_name: str, rate: float, buses=(2,), **cfg):
+    plan = PdoPlan.preset(plan_name)
+    config = DriverConfig(plan=plan, rate_hz=rate, **cfg) if cfg else None
+    p = EmulatedCanPlatform(plan, rate, realtime=False, buses=buses, driver_config=config)
+    p.bring_up()
+    return p
+
+
+def test_seed_plan_has_no_loss_at_250_hz_and_overfull_plan_loses():
+    # Bus 2 (5 amplifiers, the left arm): seed plan = 2425 worst-case bits per cycle.
+    p = _platform("seed", 250.0)
+    try:
+        ok = run_throughput_test(p, 60)
+    finally:
+        p.close()
+    assert ok.lost_samples == 0 and ok.left_arm_repeated == 0
+    p = _platform("seed", 500.0)  # 2 ms cycle < the ~2.1 ms the frames need
+    try:
+        bad = run_throughput_test(p, 60)
+    finally:
+        p.close()
+    assert bad.lost_samples_fraction > 0.1
+    p = _platform("all", 500.0)  # the plan the budget admits at 500 Hz
+    try:
+        fine = run_throughput_test(p, 60)
+    finally:
+        p.close()
+    assert fine.lost_samples == 0
+
+
+def test_following_error_trips_into_safe_state():
+    p = _platform("all", 250.0, max_following_error_qc=20)
+    try:
+        drv = p.driver
+        arm = Joint.LEFT_SHOULDER_PITCH
+
+        def jump(t: float) -> np.ndarray:
+            q = np.zeros(19)
+            q[arm.index] = -0.2  # 0.2 rad at the joint = 28,000 qc at the motor
+            return q
+
+        run_throughput_test(p, 20, command=jump)
+    finally:
+        p.close()
+    assert drv.safe
+    f = drv.faults[0]
+    assert f.reason is FaultReason.FOLLOWING_ERROR and f.code == 0x8611
+    assert f.node_id == 0x13  # left arm, Table K.1
+    assert not any(e.enabled for e in p.emulators.values())
+
+
+def test_pdo_length_error_from_short_rxpdo():
+    p = _platform("all", 250.0)
+    try:
+        intruder = SimCanEndpoint(p.system.buses[2], "intruder", queue_messages=False)
+        intruder.send(can.Message(arbitration_id=0x306, data=b"\x00\x00", is_extended_id=False))
+        run_throughput_test(p, 3)
+        intruder.shutdown()
+    finally:
+        p.close()
+    assert p.driver.safe
+    assert p.driver.faults[0].code == EmcyCode.CAN_PDO_LENGTH
+    assert not any(e.enabled for e in p.emulators.values())
+
+
+def test_unplugged_amplifier_trips_watchdog():
+    p = _platform("all", 250.0)
+    try:
+        run_throughput_test(p, 5)
+        p.unplug(0x1D)  # left hip roll (2)
+        result = run_throughput_test(p, 20)
+    finally:
+        p.close()
+    drv = p.driver
+    assert drv.safe and drv.faults[0].reason is FaultReason.DEVICE_SILENT
+    assert drv.faults[0].node_id == 0x1D
+    assert result.cycles == drv.config.watchdog_cycles  # stopped when the watchdog fired
+    assert not any(e.enabled for n, e in p.emulators.items() if n != 0x1D)
+
+
+def test_bus_off_goes_to_safe_state_and_other_buses_disable():
+    p = _platform("all", 250.0, buses=(1, 2))
+    try:
+        run_throughput_test(p, 3)
+        p.host_endpoints[1].bus_off = True
+        run_throughput_test(p, 3)
+    finally:
+        p.close()
+    drv = p.driver
+    assert drv.safe and drv.faults[0].reason is FaultReason.BUS_OFF and drv.faults[0].bus == 1
+    bus2 = [e for n, e in p.emulators.items() if any(
+        m.node_id == n and m.can_bus == 2 for m in MOTORS_BY_INDEX)]
+    assert bus2 and not any(e.enabled for e in bus2)
+
+
+def test_sdo_timeout_when_an_amplifier_is_missing():
+    plan = PdoPlan.preset("all")
+    p = EmulatedCanPlatform(plan, 250.0, realtime=False, buses=(1,),
+                            driver_config=DriverConfig(plan=plan, sdo_timeout_s=0.05))
+    p.groups[1].unplug(0x10)  # waist roll never answers
+    try:
+        with pytest.raises(DeviceError, match="0x10"):
+            p.bring_up()
+    finally:
+        p.close()
+    assert p.driver.safe and p.driver.faults[0].reason is FaultReason.SDO_TIMEOUT
+
+
+def test_unknown_cob_ids_are_reported_not_fatal():
+    p = _platform("all", 250.0)
+    try:
+        stranger = SimCanEndpoint(p.system.buses[2], "stranger", queue_messages=False)
+        stranger.send(can.Message(arbitration_id=0x7E5, data=b"\x01", is_extended_id=False))
+        result = run_throughput_test(p, 5)
+        stranger.shutdown()
+    finally:
+        p.close()
+    assert p.driver.unknown_cob_ids == {0x7E5: 1}
+    assert not p.driver.safe and result.lost_samples == 0
+
+
+def test_current_mode_sends_mean_current_of_dual_joint():
+    plan = PdoPlan.preset("all", AmplifierMode.CURRENT)
+    p = EmulatedCanPlatform(plan, 250.0, realtime=False, buses=(4,), trace=True)
+    p.bring_up()
+    try:
+        currents = np.zeros(23)
+        knee = [m for m in MOTORS_BY_INDEX if m.joint == Joint.LEFT_KNEE_PITCH]
+        currents[knee[0].index], currents[knee[1].index] = 0.2, 0.4
+        p.driver.set_motor_currents(currents)
+        p.driver.begin_cycle()
+        p.scheduler.run_until(p.scheduler.now + 0.002)
+        p.driver.end_cycle()
+        p.driver.send_commands()
+        p.scheduler.run_until(p.scheduler.now + 0.002)
+    finally:
+        p.close()
+    frames = [r for r in p.system.buses[4].trace if r.arbitration_id == 0x404]
+    assert frames, "no current frame 0x404 on bus 4"
+    knee_ma = struct.unpack("<hhh", frames[-1].data)[0]
+    assert knee_ma == 300  # mean of 0.2 A and 0.4 A (Table J.3: one current per joint)
+    assert all(p.emulators[m.node_id]._current_setting_ma == 300 for m in knee)

@@ -61,7 +61,12 @@ def test_cli_plan_writes_csv_plots_and_json(tmp_path, capsys):
     assert tr.period_s == pytest.approx(0.02)
     assert len(doc["plots"]) == 7 and all((tmp_path / p.split("/")[-1]).is_file()
                                           for p in doc["plots"])
-    rc = main(["gait", "plan", "--preset", "static", "--set", "pelvis_yaw_deg=40", "-o",
-               str(out)])
-    assert rc == 2
-    assert "pelvis_yaw_deg = 40 is outside [0, 19] deg" in capsys.readouterr().err
+    # a second in-process parser would re-register every area's commands; use a process
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "aaubot.cli", "gait", "plan", "--preset",
+                        "static", "--set", "pelvis_yaw_deg=40", "-o", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "pelvis_yaw_deg = 40 is outside [0, 19] deg" in r.stderr

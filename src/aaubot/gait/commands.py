@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from aaubot.cli import print_json
+from aaubot.cli import float_list, print_json
 from aaubot.gait.params import SCHEMA, load_preset, parse_assignments, preset_names
 
 
@@ -62,6 +62,29 @@ def _sweep(args: argparse.Namespace) -> int:
                   f"{best['stability_index']}, energy {best['energy_j']} J")
             print(f"  parameters: {best['parameters']}")
             print(f"  trajectory: {best['trajectory_file']}")
+    return 0
+
+
+def _speed(args: argparse.Namespace) -> int:
+    from aaubot.gait.sweep import speed_search
+
+    params = load_preset(args.preset, parse_assignments(args.set))
+    res = speed_search(params, args.speeds, args.cycle_times, args.candidates,
+                       Path(args.output), jobs=args.jobs, seed=args.seed,
+                       refine=args.refine, progress=not args.quiet,
+                       ranges=parse_assignments(args.range) or None)
+    if args.json:
+        print_json(res)
+    else:
+        for r in res["table"]:
+            if "error" in r:
+                print(f"  T_cycle {r['cycle_time_s']:g} s, {r['speed_m_s']:g} m/s: {r['error']}")
+                continue
+            m = r["stability_margin_m"]
+            print(f"  T_cycle {r['cycle_time_s']:g} s, {r['speed_m_s']:g} m/s (l_step "
+                  f"{r['step_length_m']:.3f} m): {r['feasible']}/{r['evaluated']} feasible"
+                  + ("" if m is None else f", best margin {1000 * m:.1f} mm"))
+        print(f"fastest feasible speed: {res['max_speed_m_s']} m/s")
     return 0
 
 
@@ -127,6 +150,28 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("-o", "--output", required=True, help="directory for ranking and best")
     p.set_defaults(func=_sweep)
+
+    p = gait.add_parser("speed", help="fastest feasible walking speed of a preset's method",
+                        description="For each cycle time and speed (ascending), sweep the "
+                                    "preset's ranges with l_step = speed * T_cycle; report "
+                                    "the fastest speed with a feasible candidate whose "
+                                    "margin is >= 0.")
+    p.add_argument("--preset", default="dynamic")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE")
+    p.add_argument("--range", action="append", metavar="NAME=LOW:HIGH")
+    p.add_argument("--speeds", type=float_list(), default=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8,
+                                                          1.0],
+                   help="comma-separated speeds in m/s (default up to the seed's 1 m/s)")
+    p.add_argument("--cycle-times", type=float_list(), default=[1.1],
+                   help="comma-separated T_cycle values in s (default Table 6.2's 1.1 s)")
+    p.add_argument("--candidates", type=int, default=300, help="per speed and cycle time")
+    p.add_argument("--refine", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("-o", "--output", required=True, help="directory for the sweeps")
+    p.set_defaults(func=_speed)
 
     p = gait.add_parser("presets", help="list gait presets and parameters")
     p.add_argument("--json", action="store_true")

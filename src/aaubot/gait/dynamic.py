@@ -40,6 +40,7 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
     l_at, l_an = geo.l_at_m, geo.l_an_m
     half_w = v.foot_separation_m / 2 + 0.0 * L
     theta_b = v.toe_angle_deg * DEG + 0.0 * L
+    x_tb, x_te = v.torso_xb_fraction * L, v.torso_xe_fraction * L  # F.11 in units of l_step
     w = StepWriter(v.n)
     const = {"pelvis_pitch": v.pelvis_pitch_deg * DEG, "torso_pitch": v.torso_pitch_deg * DEG,
              "torso_yaw": 0.0}
@@ -109,12 +110,12 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         if kind == "start":
             w.add("waist_x", t1, frame.x(-l_at + v.torso_x_m), 0.0)
         else:
-            w.add("waist_x", t1, frame.x(-l_at - 0.5 * L + v.torso_xe_m), V)
-            w.add("waist_x", t2, frame.x(-l_at - v.torso_xb_m), V)
+            w.add("waist_x", t1, frame.x(-l_at - 0.5 * L + x_te), V)
+            w.add("waist_x", t2, frame.x(-l_at - x_tb), V)
         if kind == "stop":
             w.add("waist_x", t4, frame.x(-l_at + v.torso_x_m), 0.0)
         else:
-            w.add("waist_x", t4, frame.x(-l_at + v.torso_xe_m), V)
+            w.add("waist_x", t4, frame.x(-l_at + x_te), V)
         # --- waist y (F.12-F.13), z (F.5-F.6)
         w.add("waist_y", t1, frame.y(-half_w), 0.0)
         w.add("waist_y", t3, frame.y(-half_w + v.torso_y_m), 0.0)
@@ -144,7 +145,7 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         w.segments.append(Segment(t2, t4, _phase("SSP", stance)))
         toe_x[swing] = ox + xe + l_at
         state[f"{sw}_ankle_x"] = frame.x(xe)
-        state["waist_x"] = frame.x(-l_at + (v.torso_x_m if kind == "stop" else v.torso_xe_m))
+        state["waist_x"] = frame.x(-l_at + (v.torso_x_m if kind == "stop" else x_te))
         state["waist_y"] = frame.y(-half_w)
         state["pelvis_yaw"] = frame.yaw(zero if kind == "stop" else yaw)
         off = v.arm_offset_deg * DEG

@@ -78,9 +78,10 @@ SCHEMA: dict[str, ParamSpec] = {s.name: s for s in [
     _p("torso_x_m", -0.3, 0.6, "m", "x_tmax: waist ahead of the support ankle", "eq. 6.16"),
     _p("torso_y_m", 0.0, 0.4, "m", "y_tmin: waist shift from mid-feet toward the support foot",
        "eq. 6.19"),
-    _p("torso_xb_m", -0.5, 1.0, "m", "x_tb: waist behind the support ankle at toe-off",
-       "eq. F.9"),
-    _p("torso_xe_m", -0.5, 1.0, "m", "x_te: waist ahead of the rear ankle at t4", "eq. F.9"),
+    _p("torso_xb_fraction", -3.0, 3.0, "", "x_tb / l_step: waist behind the support ankle "
+       "at toe-off", "eq. F.9, F.11"),
+    _p("torso_xe_fraction", -3.0, 3.0, "", "x_te / l_step: waist ahead of the rear ankle at "
+       "t4", "eq. F.9, F.11"),
     _p("pelvis_yaw_deg", 0.0, 19.0, "deg", "pelvis yaw amplitude (waist yaw keeps the torso "
        "straight; limited by joint 15, Table 5.3)", "eq. 6.14, F.7"),
     _p("pelvis_pitch_deg", -30.0, 45.0, "deg", "constant forward pitch of the pelvis",
@@ -97,7 +98,6 @@ SCHEMA: dict[str, ParamSpec] = {s.name: s for s in [
     _p("arm_offset_deg", -33.0, 6.0, "deg", "arm swing centre (joints 18, 19)",
        "ours (Table 5.3 arm range)"),
     # --- preview control (Kajita et al. 2003) -------------------------------------------
-    _p("com_height_m", 0.5, 1.1, "m", "LIPM CoM height z_c", "Kajita 2003"),
     _p("preview_time_s", 0.1, 5.0, "s", "preview horizon", "Kajita 2003 (1.6 s)", True),
     _p("zmp_weight_ratio", 1e-9, 1.0, "", "R/Q of the preview-control cost", "Kajita 2003"),
     _p("zmp_x_offset_m", -0.2, 0.2, "m", "ZMP reference ahead of the foot centre",
@@ -239,6 +239,8 @@ def load_preset(name: str, overrides: dict | None = None) -> GaitParameters:
         values[k] = check_value(k, v)
     for k, v in (overrides or {}).items():
         values[k] = check_value(k, v)
+    if "sweep" in doc:  # a preset's own [sweep] replaces the inherited ranges
+        ranges = {}
     for k, v in doc.get("sweep", {}).items():
         if k not in SCHEMA:
             raise ConfigError(f"preset {label}: sweep range for unknown parameter {k!r}")

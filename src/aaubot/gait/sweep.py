@@ -348,5 +348,50 @@ def finish_sweep(params: GaitParameters, rows: list[dict], out_dir: Path, steps:
             "candidates_file": str(out_dir / "candidates.csv")}
 
 
-__all__ = ["MARGIN_RESOLUTION_M", "candidate_values", "evaluate_batch", "rank_key",
+def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s: list[float],
+                 candidates: int, out_dir: Path, jobs: int = 1, seed: int = 0,
+                 refine: int = 2, progress: bool = False, ranges: dict | None = None) -> dict:
+    """The fastest speed with a feasible, stable candidate (issue 5: up to 1 m/s).
+
+    For every cycle time T and speed v (ascending), the step length is l_step = v T
+    (V = l_step / T_cycle) and a sweep of ``candidates`` over the preset's ranges looks for
+    a feasible candidate whose stability margin is >= 0 (eq. 6.3: inside the polygon).  A
+    cycle time stops at its first speed without one."""
+    out_dir = Path(out_dir)
+    table = []
+    best = None
+    for T in cycle_times_s:
+        for v in sorted(speeds_m_s):
+            L = v * T
+            try:
+                p = params.with_values(cycle_time_s=T, step_length_m=L)
+            except ConfigError as exc:
+                table.append({"cycle_time_s": T, "speed_m_s": v, "error": str(exc)})
+                break
+            sub = out_dir / f"T{T:g}_v{v:g}"
+            res = run_sweep(p, candidates, sub, jobs=jobs, seed=seed, ranges=ranges,
+                            progress=progress, energy_top=0, plots=False, refine=refine)
+            b = res["best"]
+            ok = b is not None and b["stability_margin_m"] >= 0.0
+            table.append({"cycle_time_s": T, "speed_m_s": v, "step_length_m": L,
+                          "evaluated": res["evaluated"], "feasible": res["feasible"],
+                          "reached": ok,
+                          "stability_margin_m": None if b is None else b["stability_margin_m"],
+                          "trajectory_file": None if b is None else b["trajectory_file"],
+                          "parameters": None if b is None else b["swept"]})
+            if not ok:
+                break
+            if best is None or v > best["speed_m_s"] or (
+                    v == best["speed_m_s"]
+                    and b["stability_margin_m"] > best["stability_margin_m"]):
+                best = table[-1]
+    summary = {"preset": params.preset, "method": params.method, "seed": seed,
+               "max_speed_m_s": None if best is None else best["speed_m_s"], "best": best,
+               "table": table}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "speed.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    return summary
+
+
+__all__ = ["MARGIN_RESOLUTION_M", "speed_search", "candidate_values", "evaluate_batch", "rank_key",
            "run_sweep", "sweep_ranges"]

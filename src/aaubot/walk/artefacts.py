@@ -41,9 +41,10 @@ def write_artefacts(out: Path, summary: dict, log, reference, tree: dict, opts,
         else:
             files["mp4"] = None
             files["mp4_skipped"] = video.skipped or "no frames rendered"
-    elif opts.video:
+    else:
         files["mp4"] = None
-        files["mp4_skipped"] = "video needs the sim backend and an output directory"
+        files["mp4_skipped"] = ("--no-video" if not opts.video else
+                                "video needs the sim backend (the renderer draws the simulator)")
     return files
 
 

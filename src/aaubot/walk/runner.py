@@ -176,17 +176,47 @@ def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
         return robot
     if backend == "platform":
         try:
-            from aaubot.platform import robotio as platform_robotio  # noqa: F401
+            from aaubot.platform.robotio import PlatformConfig, open_platform
         except ImportError:
             raise ConfigError("--backend platform is not available yet: the platform's "
                               "shared-memory RobotIO (aaubot.platform.robotio) does not "
                               "exist in this build; use --backend sim") from None
-        factory = getattr(platform_robotio, "make_robotio", None)
-        if factory is None:
-            raise ConfigError("aaubot.platform.robotio has no make_robotio(); the platform "
-                              "backend cannot be built")
-        return factory(tree, q0, emulate=emulate)
+        if not emulate:
+            raise ConfigError("--backend platform needs --emulate here: there is no robot "
+                              "hardware on this machine")
+        cfg = PlatformConfig(period_s=float(tree["control"]["loop"]["period_s"]),
+                             seed=int(tree["sim"]["seed"]),
+                             q0_deg=tuple(float(v) for v in np.degrees(q0)))
+        try:
+            io, handle = open_platform(emulate=True, config=cfg)
+        except ImportError as exc:
+            raise ConfigError(f"--backend platform is not available yet: {exc}; use "
+                              "--backend sim") from None
+        return _PlatformRobot(io, handle)
     raise ConfigError(f"--backend {backend!r}: choose sim or platform")
+
+
+class _PlatformRobot:
+    """The platform's RobotIO with the process handle it owns (closed together)."""
+
+    def __init__(self, io, handle):
+        self.io, self.handle = io, handle
+        self.control_period_s = io.control_period_s
+
+    def read(self):
+        return self.io.read()
+
+    def write(self, command) -> None:
+        self.io.write(command)
+
+    def step(self) -> None:
+        self.io.step()
+
+    def close(self) -> None:
+        try:
+            self.io.close()
+        finally:
+            self.handle.close()
 
 
 def bare_sim_rtf(tree: dict, q0: np.ndarray, seconds: float = 2.0) -> float:
@@ -293,6 +323,12 @@ def run_walk(opts: WalkOptions) -> WalkResult:
             robot.data.xfrc_applied[torso_body, :3] = total
             if video is not None and k % every_frame == 0:
                 video.frame(robot)
+        else:  # no simulator truth: the IMU's torso tilt is the fall criterion
+            qw, qx, qy, _ = snap.imu.orientation_wxyz
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (qx * qx + qy * qy)))))
+            if tilt > float(w["fall_max_torso_tilt_deg"]) and fall["tick"] is None:
+                fall["tick"], fall["why"] = i, f"IMU: torso tilted {tilt:.1f} deg"
+                stop = opts.stop_on_fall
         if bar is not None:
             bar.update(1)
         wall_hooks[0] += time.perf_counter() - t_h

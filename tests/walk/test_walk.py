@@ -1,0 +1,104 @@
+"""`aaubot walk`: a short static walk that must not fall, its summary and artefacts."""
+
+import json
+
+import numpy as np
+import pytest
+
+from aaubot.cli import main
+from aaubot.errors import ConfigError
+from aaubot.walk.commands import SUMMARY_KEYS
+from aaubot.walk.runner import Push, WalkOptions, run_walk
+
+
+@pytest.fixture(scope="module")
+def short_walk(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk")
+    res = run_walk(WalkOptions(gait="static-fast", steps=2, out=out, video=False,
+                               progress=False))
+    return res, out
+
+
+@pytest.mark.slow
+def test_short_static_walk_does_not_fall(short_walk):
+    res, _ = short_walk
+    s = res.summary
+    assert not s["fell"]
+    assert s["steps_completed"] == 2
+    assert s["details"]["touchdowns_completed"] == s["details"]["touchdowns_planned"] == 4
+    assert s["distance_m"] == pytest.approx(0.15, abs=0.02)  # 2 x 0.10 m + 2 half steps /2
+    # Goals of the issue for strategy B (the seed's figures): joint RMS <= 1 deg, ZMP inside
+    # the support polygon at every tick
+    assert s["joint_tracking_rms_deg"] < 1.0
+    assert s["zmp_inside_support_fraction"] == 1.0
+    # the FTS estimate against the simulator's CoP: millimetres (noise 1 N, 0.05 N m; V4)
+    assert max(s["zmp_estimate_rms_error_m"]) < 0.005
+    assert s["phase_observer_accuracy"] > 0.9
+    assert 0.0 <= s["dual_motor_max_imbalance"] < 0.25
+    assert s["details"]["supervisor_trips"] == []
+
+
+@pytest.mark.slow
+def test_summary_file_and_artefacts(short_walk):
+    res, out = short_walk
+    doc = json.loads((out / "summary.json").read_text())
+    for k in SUMMARY_KEYS:
+        assert k in doc
+    assert (out / "fig8_2_joints.png").stat().st_size > 10_000
+    assert (out / "fig8_3_zmp.png").stat().st_size > 10_000
+    assert doc["artefacts"]["mp4"] is None and "mp4_skipped" in doc["artefacts"]
+
+
+@pytest.mark.slow
+def test_mcap_log_reads_back_with_schemas(short_walk):
+    from mcap.reader import make_reader
+
+    _, out = short_walk
+    topics, n = {}, 0
+    with (out / "walk.mcap").open("rb") as fh:
+        reader = make_reader(fh)
+        for schema, channel, message in reader.iter_messages():
+            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+            topics.setdefault(channel.topic, json.loads(message.data))
+            n += 1
+    assert set(topics) == {"/joint_states", "/commands", "/fts", "/imu", "/zmp", "/phase"}
+    assert len(topics["/joint_states"]["true_rad"]) == 19
+    assert topics["/phase"]["plan"] in ("DSP-R", "DSP-L")
+    assert n > 1000
+
+
+def test_push_parsing():
+    assert Push.parse("30@2.5") == Push(30.0, 2.5, 0.0)
+    assert Push.parse("12@1:-y") == Push(12.0, 1.0, -90.0)
+    assert Push.parse("5@0:45") == Push(5.0, 0.0, 45.0)
+    for bad in ("30", "x@1", "3@1:up", "-1@2"):
+        with pytest.raises(ConfigError):
+            Push.parse(bad)
+
+
+def test_platform_backend_without_emulation_is_an_error(capsys):
+    rc = main(["walk", "--backend", "platform", "--gait", "static-fast", "--steps", "0",
+               "--quiet"])
+    assert rc == 2
+    assert "--emulate" in capsys.readouterr().err
+
+
+def test_unknown_set_key_is_an_error(capsys):
+    rc = main(["walk", "--set", "control.torso.nope=1", "--quiet"])
+    assert rc == 2 and "control.torso.nope" in capsys.readouterr().err
+
+
+def test_sim_overrides_reach_the_virtual_robot():
+    from aaubot.sim.robot import VirtualRobot
+    from aaubot.walk.config import apply_floor_friction, build_tree, sim_config
+
+    tree = build_tree({"sim.mass_scale": "1.1", "sim.noise.fts_force_n": "2.5",
+                       "sim.floor_friction": "0.3", "control.amplifier.velocity_kp_a_per_rad_s":
+                       "0.3"})
+    cfg, desc = sim_config(tree)
+    assert cfg.noise.fts_force_n == 2.5 and cfg.amplifier.velocity_gains.kp_a_per_rad_s == 0.3
+    assert desc.total_mass_kg == pytest.approx(1.1 * 68.46, abs=0.01)
+    robot = VirtualRobot(cfg, desc=desc)
+    apply_floor_friction(robot, 0.3)
+    assert robot.model.geom_friction[robot.index.floor_geom, 0] == 0.3
+    assert np.sum(robot.model.body_mass) == pytest.approx(desc.total_mass_kg, rel=1e-6)

@@ -98,6 +98,10 @@ def _register_can(groups: dict[str, argparse._SubParsersAction]) -> None:
                    help="run the buses in simulated time (deterministic, no loop timing)")
     p.add_argument("--busy-core", action="store_true",
                    help="keep a CPU-bound child process running during the test")
+    p.add_argument("--transport", default="inprocess", choices=["inprocess", "hub"],
+                   help="inprocess: buses, emulators and driver in one process (exact bus "
+                        "timing); hub: buses and emulators in a hub process on 127.0.0.1 TCP, "
+                        "the driver in this one (host latency counts)")
     p.add_argument("--epos-latency-us", type=float, default=0.0, metavar="US",
                    help="assumed EPOS delay from SYNC to its TxPDOs, microseconds (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -162,7 +166,8 @@ def _cmd_selftest(args) -> int:
         raise ConfigError("no robot attached: run the self-test with --emulate")
     report = selftest(args.seconds, args.rate, _plan_of(args), realtime=not args.simulated_time,
                       busy_core=args.busy_core,
-                      sync_response_delay_s=args.epos_latency_us * 1e-6)
+                      sync_response_delay_s=args.epos_latency_us * 1e-6,
+                      transport=args.transport)
     if args.json:
         print_json(report)
     else:

@@ -172,10 +172,9 @@ class EposDriver:
         self.links = {n: _BusLink(n, b, self.plan.motors_on_bus(n))
                       for n, b in sorted(buses.items())}
         self.motors = tuple(m for link in self.links.values() for m in link.motors)
-        self._sim = any(isinstance(b, SimCanEndpoint) for b in buses.values())
-        if clock is None:
+        if clock is None:  # the bus's clock: model time, or monotonic for a hub client
             first = next(iter(buses.values()))
-            clock = first.time if isinstance(first, SimCanEndpoint) else time.time
+            clock = first.time if callable(getattr(first, "time", None)) else time.time
         self.clock = clock
         self.on_fault = on_fault
         self.faults: list[DriverFault] = []
@@ -227,7 +226,7 @@ class EposDriver:
                 node.sdo.MAX_RETRIES = 1  # one attempt (canopen counts attempts, not retries)
                 link.network.add_node(node)
                 node.emcy.add_callback(self._emcy_callback(link.number, m.node_id))
-            if isinstance(link.bus, SimCanEndpoint):
+            if callable(getattr(link.bus, "add_listener", None)):  # synchronous delivery
                 link.bus.add_listener(self._listener(link))
                 link.bus.add_tx_listener(self._tx_listener(link))
             else:

@@ -675,22 +675,19 @@ class EmulatedBusNodes:
     """All emulated amplifiers of one bus on one ``canopen`` network.
 
     ``bus`` is any python-can bus.  On a :class:`~aaubot.platform.can.simbus.SimCanEndpoint`
-    frames are handled synchronously in bus time, each node arbitrating with its own
-    transmit queue; on any other bus (e.g. python-can ``virtual``) a ``can.Notifier``
-    thread feeds the network."""
+    (or a hub client) frames are handled synchronously in bus time, each node arbitrating
+    with its own transmit queue; on any other bus (e.g. python-can ``virtual``) a
+    ``can.Notifier`` thread feeds the network."""
 
     def __init__(self, bus: can.BusABC, emulators: list[EposEmulator]):
-        from aaubot.platform.can.simbus import SimCanEndpoint
-
         self.bus = bus
         self.network = canopen.Network(bus)
         self.emulators = {e.node_id: e for e in emulators}
         self._notifier: can.Notifier | None = None
-        replacing = None
-        if isinstance(bus, SimCanEndpoint):
+        replacing = getattr(bus, "submit_replacing", None)
+        if callable(getattr(bus, "add_listener", None)):  # simulated bus or hub client
             bus.add_listener(lambda m: self.network.notify(m.arbitration_id, m.data,
                                                            m.timestamp))
-            replacing = bus.submit_replacing
         else:
             self._notifier = can.Notifier(bus, self.network.listeners, 0.1)
         for e in emulators:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aaubot.errors import ConfigError, DeviceError
 from aaubot.platform.can.epos_driver import DriverConfig, EposDriver
 from aaubot.platform.can.epos_emulator import (
     EmulatedBusNodes,
@@ -105,6 +106,56 @@ class EmulatedCanPlatform:
                 g.bus.shutdown()
 
 
+class HubCanPlatform:
+    """The multi-process arrangement: a hub process (:mod:`~aaubot.platform.can.hub`)
+    holds the five bit-timed buses and the 23 emulated amplifiers; the driver runs in
+    this process and reaches them over 127.0.0.1 TCP (like the seed's USB-CAN adapters)."""
+
+    scheduler = None
+    system = None
+
+    def __init__(self, plan: PdoPlan, rate_hz: float,
+                 driver_config: DriverConfig | None = None):
+        from aaubot.platform.can.hub import HubCanBus
+
+        self.plan = plan
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "aaubot.platform.can.hub", "--emulate", "--plan",
+             plan.name if plan.name in ("seed", "all", "position_velocity") else "seed"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline() if self.proc.stdout else ""
+        if not line.startswith("port "):
+            self.proc.kill()
+            raise DeviceError(f"the CAN hub did not start (said {line!r})")
+        port = int(line.split()[1])
+        self.buses = {b: HubCanBus(f"{port}/{b}", name="host", queue_messages=False)
+                      for b in BUSES}
+        cfg = driver_config or DriverConfig(plan=plan, rate_hz=rate_hz)
+        self.driver = EposDriver(dict(self.buses), cfg)
+        self.emulators: dict = {}
+
+    def bring_up(self) -> None:
+        self.driver.configure()
+        self.driver.start()
+
+    def latency_p99_ms(self) -> float | None:
+        lat = [x for b in self.buses.values() for x in b.latency_samples_s]
+        return float(np.percentile(lat, 99) * 1e3) if lat else None
+
+    def close(self) -> None:
+        try:
+            self.driver.close()
+        finally:
+            for b in self.buses.values():
+                b.shutdown()
+            if self.proc.stdin:
+                self.proc.stdin.close()  # the hub stops when its stdin closes
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()  # the hub process we started
+
+
 @dataclass
 class ThroughputResult:
     """Outcome of the App. I test."""
@@ -173,11 +224,15 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
     samples = 0
     sync_times: list[float] = []
     overruns = 0
-    realtime = sched.realtime
-    if realtime:
+    realtime = sched is None or sched.realtime
+    if sched is None:
+        pass  # another process holds the buses
+    elif realtime:
         sched.lag_samples_s.clear()
     else:
         sched.run_until(sched.now)
+    busy0 = {} if platform.system is None else \
+        {b: (bus.stats.busy_s, sched.now) for b, bus in platform.system.buses.items()}
     t0 = drv.clock() + (0.02 if realtime else 0.0)
     k_slot = 0
     for _ in range(cycles):
@@ -193,7 +248,8 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         t_sync = drv.begin_cycle()
         sync_times.append(time.monotonic() if realtime else t_sync)
         if realtime:
-            if not drv.wait_samples(max(0.0, drv.read_deadline - drv.clock())):
+            if not drv.wait_samples(max(0.0, drv.read_deadline - drv.clock())) and \
+                    sched is not None:  # in-process: let the emulation catch up
                 sched.wait_processed(drv.read_deadline, timeout_s=1.0)
         else:
             sched.run_until(drv.read_deadline, stop=drv._complete.is_set)
@@ -216,10 +272,14 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
     if not realtime:
         sched.run_until(sched.now + period)
     periods = list(np.diff(sync_times)) if len(sync_times) > 1 else []
-    util = {b: bus.utilisation for b, bus in platform.system.buses.items()}
-    return ThroughputResult(rate, len(sync_times), samples, lost, repeated, periods,
-                            list(sched.lag_samples_s) if realtime else [], overruns, realtime,
-                            util)
+    util = {}
+    if platform.system is not None:
+        for b, bus in platform.system.buses.items():
+            busy, t_start = busy0[b]
+            util[b] = (bus.stats.busy_s - busy) / max(sched.time() - t_start, 1e-12)
+    lag = list(sched.lag_samples_s) if sched is not None and realtime else []
+    return ThroughputResult(rate, len(sync_times), samples, lost, repeated, periods, lag,
+                            overruns, realtime, util)
 
 
 class BusyCore:
@@ -252,26 +312,40 @@ def register_selftest_extension(name: str, fn: Callable[[float, float], dict]) -
 
 
 def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = True,
-             busy_core: bool = False, sync_response_delay_s: float = 0.0) -> dict:
-    """``aaubot platform selftest --emulate``: the App. I test on the emulated platform."""
+             busy_core: bool = False, sync_response_delay_s: float = 0.0,
+             transport: str = "inprocess") -> dict:
+    """``aaubot platform selftest --emulate``: the App. I test on the emulated platform.
+
+    ``transport``: ``inprocess`` (buses, emulators and driver in this process; exact bus
+    timing, emulation lag never counted) or ``hub`` (buses and emulators in a hub process,
+    the driver here over TCP: host-side latency counts, as the seed's did)."""
     cycles = max(1, int(round(seconds * rate_hz)))
-    platform = EmulatedCanPlatform(plan, rate_hz, realtime=realtime,
-                                   sync_response_delay_s=sync_response_delay_s)
+    if transport == "hub":
+        if not realtime:
+            raise ConfigError("the hub transport runs in real time only")
+        platform = HubCanPlatform(plan, rate_hz)
+    elif transport == "inprocess":
+        platform = EmulatedCanPlatform(plan, rate_hz, realtime=realtime,
+                                       sync_response_delay_s=sync_response_delay_s)
+    else:
+        raise ConfigError(f"transport must be inprocess or hub, got {transport!r}")
     try:
         t_up = time.monotonic()
         platform.bring_up()
         bring_up_s = time.monotonic() - t_up
-        amplifiers = sum(1 for e in platform.emulators.values() if e.enabled)
+        amplifiers = sum(1 for e in platform.emulators.values() if e.enabled) \
+            if transport == "inprocess" else int(np.count_nonzero(platform.driver._active))
         with BusyCore(busy_core):
             result = run_throughput_test(platform, cycles)
         drv = platform.driver
         faults = [f.to_json() for f in drv.faults]
+        ipc_latency = platform.latency_p99_ms() if transport == "hub" else None
     finally:
         platform.close()
     budget = {b.bus: b for b in plan.budget(rate_hz)}
     lag = result.emulation_lag_s
     report = {
-        "can_buses": len(platform.system.buses),
+        "can_buses": len(BUSES),
         "amplifiers": amplifiers,
         "fts_amplifiers": 0,
         "imu": False,
@@ -296,7 +370,9 @@ def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = Tru
         "bring_up_s": round(bring_up_s, 3),
         "faults": faults,
         "unknown_cob_ids": {f"0x{k:03X}": v for k, v in drv.unknown_cob_ids.items()},
-        "transport": "in-process simulated buses (bit-timed)",
+        "transport": "in-process simulated buses (bit-timed)" if transport == "inprocess"
+        else "hub process on 127.0.0.1 TCP (bit-timed buses + emulators), driver here",
+        "delivery_latency_p99_ms": ipc_latency,
         "notes": ["fts_amplifiers and imu: serial devices not emulated yet "
                   "(aaubot.platform.can.selftest.register_selftest_extension)",
                   "a sample is lost when an amplifier's TxPDOs of a cycle are not in "

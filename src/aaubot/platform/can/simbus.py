@@ -249,11 +249,13 @@ class SimulatedCanBus:
 
     # ---- transmission ------------------------------------------------------------------
     def submit(self, msg: can.Message, transmitter: str, delay_s: float = 0.0,
-               replace_pending: bool = False) -> bool:
+               replace_pending: bool = False, at: float | None = None) -> bool:
         """Queue ``msg`` for transmission by ``transmitter``.
 
         ``replace_pending``: a not yet started frame of this transmitter with the same
-        identifier is overwritten (a CAN mailbox update); returns True if one was."""
+        identifier is overwritten (a CAN mailbox update); returns True if one was.
+        ``at``: the sender's own clock reading (another process); the frame is queued at
+        ``max(at, now)`` - the bus never goes back in time."""
         if msg.is_extended_id or msg.arbitration_id > 0x7FF:
             raise ValueError(f"only CAN 2.0A frames are modelled, got id "
                              f"{msg.arbitration_id:#x}")
@@ -262,6 +264,8 @@ class SimulatedCanBus:
                           dlc=msg.dlc)  # our copy: timestamp and channel are set on delivery
         with self.scheduler.lock:
             t = self.scheduler.time() + delay_s
+            if at is not None:
+                t = max(at, self.scheduler.now)
             q = self._queues.setdefault(transmitter, [])
             if replace_pending:
                 for p in q:
@@ -381,6 +385,15 @@ class SimCanEndpoint(can.BusABC):
         name = self.name if self._transmitter_of is None else \
             f"{self.name}/{self._transmitter_of(msg)}"
         self.sim.submit(msg, name, delay_s=self.send_delay_s)
+
+    def send_as(self, msg: can.Message, sub: str | None = None, replace: bool = False,
+                at: float | None = None) -> bool:
+        """Queue ``msg`` as controller ``sub`` of this endpoint (None: the endpoint itself),
+        optionally as a mailbox update and with the sender's clock ``at``."""
+        if self.bus_off or self._is_shutdown:
+            raise can.CanOperationError(f"{self.channel_info} cannot send")
+        name = self.name if sub is None else f"{self.name}/{sub}"
+        return self.sim.submit(msg, name, replace_pending=replace, at=at)
 
     def submit_replacing(self, msg: can.Message, delay_s: float = 0.0) -> bool:
         """Queue ``msg``, overwriting a pending frame with the same id (mailbox update)."""

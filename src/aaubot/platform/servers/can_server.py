@@ -1,0 +1,355 @@
+"""Sensor server 1 and the actuator server around one EPOS driver (seed 4.4, 4.5).
+
+The seed ran them as two programs on the PEAK driver; here both sit on one
+:class:`~aaubot.platform.can.epos_driver.EposDriver`, because one CANopen master owns the
+five buses and the cycle orders their traffic (deviation M3): each cycle
+
+1. SYNC on all five buses, the TxPDOs of Table J.7 come back (``driver.begin_cycle`` /
+   ``wait_samples`` / ``end_cycle``);
+2. **sensor server 1** puts every amplifier's newest sample into the ``epos`` block and
+   the cycle counter into ``cycle`` (sequence-locked records), and updates each EPOS
+   health record (the watchdog);
+3. the watchdog looks at every other device's health record: an FTS or IMU that FAILED or
+   is DISCONNECTED puts the driver into its safe state (all amplifiers disabled);
+4. **the actuator server** takes the newest command set from the ring buffer (seed 4.5:
+   head != tail; otherwise it sleeps 50 us and looks again, until the cycle's command
+   deadline) and the driver routes it to the five buses (the RxPDOs of Tables J.1-J.3
+   for each bus and the control word J.4).
+
+Real time: one cycle per period on the monotonic clock; the command deadline leaves the
+command frames their bus time (``driver.command_reserve_s``).  Lockstep (emulation with
+a controller attached): no clock; the actuator server waits until the controller's
+command for this cycle is in the ring, and the read window is wide (a slow emulation
+is not a lost sample).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from aaubot.errors import AaubotError, DeviceError
+from aaubot.platform.can.epos_driver import DriverConfig, DriverFault, EposDriver, FaultReason
+from aaubot.platform.can.plan import Measurement as CanMeasurement
+from aaubot.platform.can.plan import PdoPlan
+from aaubot.platform.can.units import joint_units, pot_angle_of_mv
+from aaubot.platform.servers.watchdog import MissCounter, platform_problems, write_device
+from aaubot.platform.shm.layout import (
+    ACTUATOR_DTYPE,
+    CYCLE_DTYPE,
+    EPOS_DTYPE,
+    SERVER_DTYPE,
+    DeviceHealth,
+    DeviceKind,
+    Measurement,
+    Segment,
+    ServerRole,
+    ServerState,
+    device_slot,
+)
+from aaubot.platform.shm.ring import CommandRingReader, RingCommand
+from aaubot.robot.joints import N_JOINTS
+from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
+from aaubot.robotio.interface import AmplifierMode
+
+__all__ = ["CanServer", "CanServerConfig", "plan_from_flags", "main"]
+
+log = logging.getLogger(__name__)
+_UNITS = [joint_units(m.joint) for m in MOTORS_BY_INDEX]
+_SEED_TO_CAN = {Measurement.ENCODER: CanMeasurement.POSITION,
+                Measurement.VELOCITY: CanMeasurement.VELOCITY,
+                Measurement.CURRENT: CanMeasurement.CURRENT,
+                Measurement.POTENTIOMETER: CanMeasurement.ABSOLUTE}
+RING_POLL_S = 50e-6  # seed 4.5.2: "sleeps for 50 us"
+
+
+def plan_from_flags(flags: np.void) -> PdoPlan:
+    """The PDO plan carrying exactly the enabled EPOS measurements (seed 4.2: switching a
+    measurement off lowers the bus load) in the flags' command mode."""
+    wanted = {c for s, c in _SEED_TO_CAN.items() if flags["enable"][s]}
+    if not wanted:
+        wanted = {CanMeasurement.POSITION}  # the watchdog needs one TxPDO per node
+    return PdoPlan.for_measurements(wanted, AmplifierMode(int(flags["mode"])))
+
+
+@dataclass(frozen=True)
+class CanServerConfig:
+    lockstep_read_window_s: float = 0.25  # lockstep: how long a cycle waits for TxPDOs
+    lockstep_command_timeout_s: float = 5.0  # lockstep: controller silent -> safe state
+    watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> FAILED
+    command_margin_s: float = 0.0003  # real time: command deadline before the reserve
+
+
+class CanServer:
+    """The CAN side of the platform on an attached segment and opened buses."""
+
+    def __init__(self, segment: Segment, buses: dict[int, can.BusABC],
+                 config: CanServerConfig | None = None):
+        self.segment = segment
+        self.config = config or CanServerConfig()
+        flags = segment.read("flags")
+        self.lockstep = bool(flags["lockstep"])
+        self.plan = plan_from_flags(flags)
+        self.period_s = segment.period_s
+        rate = 1.0 / (self.config.lockstep_read_window_s if self.lockstep else self.period_s)
+        self.driver = EposDriver(buses, DriverConfig(plan=self.plan, rate_hz=rate,
+                                                     watchdog_cycles=self.config.watchdog_cycles),
+                                 on_fault=self._on_fault)
+        self.ring = CommandRingReader(segment)
+        self.watch = MissCounter(N_MOTORS, self.config.watchdog_cycles)
+        self.active = np.zeros(N_MOTORS, dtype=bool)
+        for m in self.driver.motors:
+            self.active[m.index] = True
+        self._frames_per_bus = {n: sum(1 for f in self.plan.command_frames if f.bus == n)
+                                + self.plan.controlwords_per_cycle for n in self.driver.links}
+        self.actuator = np.zeros(1, ACTUATOR_DTYPE)[0]
+        self.cycle = 0
+        self.fault: str | None = None
+        self._stop = threading.Event()
+        self._last_command: RingCommand | None = None
+        self._rate_t0 = time.monotonic()
+        self._rate_n = 0
+        self.rate_hz = 0.0
+        self._status("starting")
+
+    # ---- reporting ---------------------------------------------------------------------
+    def _status(self, message: str, state: ServerState | None = None) -> None:
+        rec = np.zeros(1, SERVER_DTYPE)[0]
+        rec["pid"] = os.getpid()
+        rec["heartbeat_ns"] = time.monotonic_ns()
+        rec["loops"] = self.cycle
+        rec["rate_hz"] = self.rate_hz
+        if state is None:
+            state = ServerState.FAULT if self.driver.safe else ServerState.RUNNING
+        rec["state"] = int(state)
+        rec["message"] = message.encode()[:159]
+        self.segment.write("servers", rec, ServerRole.CAN)
+
+    def _on_fault(self, fault: DriverFault) -> None:
+        self.fault = fault.detail
+        log.error("CAN server: safe state: %s", fault.detail)
+
+    # ---- start-up ----------------------------------------------------------------------
+    def start(self) -> None:
+        """Configure every amplifier by SDO and enable them (DeviceError names the node)."""
+        self.driver.configure()
+        self.driver.start()
+        self._status(f"amplifiers enabled ({self.plan.mode.name.lower()} mode, plan "
+                     f"{self.plan.name})", ServerState.RUNNING)
+
+    # ---- one cycle ---------------------------------------------------------------------
+    def _publish(self, record) -> None:
+        d = self.driver
+        now = time.monotonic_ns()
+        fresh = record.fresh & self.active
+        self.watch.update(fresh, self.active)
+        epos = np.zeros(1, EPOS_DTYPE)[0]
+        epos["cycle"] = self.cycle
+        epos["stamp_ns"] = now
+        mot = epos["motor"]
+        mot["position_qc"] = d.position_qc
+        mot["velocity_rpm"] = d.velocity_rpm
+        mot["current_ma"] = d.current_ma
+        mot["pot_mv"] = d.pot_mv
+        for k, u in enumerate(_UNITS):
+            mot["position_rad"][k] = u.position_rad(int(d.position_qc[k]))
+            mot["velocity_rad_s"][k] = u.velocity_rad_s(int(d.velocity_rpm[k]))
+            mot["current_a"][k] = u.current_a(int(d.current_ma[k]))
+            mot["absolute_rad"][k] = pot_angle_of_mv(int(d.pot_mv[k]))
+        mot["sequence"] = self.watch.samples
+        mot["stamp_ns"] = self.watch.last_ns
+        mot["fresh"] = fresh
+        mot["fault"] = d.amplifier_fault
+        self.segment.write("epos", epos)
+        self._write_cycle(now)
+        for k in range(N_MOTORS):
+            write_device(self.segment, device_slot(DeviceKind.EPOS, k), self.watch.health(k)
+                         if self.active[k] else DeviceHealth.UNKNOWN,
+                         int(self.watch.samples[k]), int(self.watch.lost[k]),
+                         int(self.watch.last_ns[k]), float(self.watch.rate_hz[k]))
+
+    def _write_cycle(self, now_ns: int) -> None:
+        cyc = np.zeros(1, CYCLE_DTYPE)[0]
+        cyc["cycle"] = self.cycle
+        cyc["stamp_ns"] = now_ns
+        cyc["time_s"] = (self.cycle - 1) * self.period_s if self.cycle else 0.0
+        cyc["period_s"] = self.period_s
+        cyc["lockstep"] = self.lockstep
+        cyc["safe_state"] = self.driver.safe
+        cyc["mode"] = int(self.plan.mode)
+        self.segment.write("cycle", cyc)
+
+    def _command_wait(self, deadline: float | None) -> RingCommand | None:
+        """Actuator server: the newest command, waiting (lockstep) for this cycle's."""
+        newest = None
+        while True:
+            cmd = self.ring.take_newest()
+            if cmd is not None:
+                self.actuator["skipped"] += cmd.skipped
+                newest = cmd
+                if cmd.for_cycle >= self.cycle:
+                    return newest
+            if deadline is None:
+                return newest
+            _, pid, _ = self.ring.head()
+            if self.lockstep and pid == 0 and newest is None:
+                return None  # controller gone and nothing left to send
+            if time.monotonic() > deadline:
+                if self.lockstep and pid != 0:
+                    self.driver.enter_safe_state(DriverFault(
+                        FaultReason.DEVICE_SILENT, f"controller (pid {pid}) sent no command "
+                        f"for cycle {self.cycle} within "
+                        f"{self.config.lockstep_command_timeout_s:g} s"))
+                return newest
+            time.sleep(RING_POLL_S)
+
+    def _apply(self, cmd: RingCommand) -> None:
+        c = cmd.command
+        modes = np.asarray(c.mode).astype(int)
+        if np.all(modes == int(AmplifierMode.DISABLED)):
+            self.driver.enter_safe_state(DriverFault(
+                FaultReason.ENABLE_FAILED, "amplifiers disabled on the controller's command"))
+            return
+        if not np.all(modes == int(self.plan.mode)):
+            self.actuator["rejected"] += 1
+            return
+        self._last_command = cmd
+        if self.plan.mode is AmplifierMode.CURRENT:
+            self.driver.set_motor_currents(c.current_a)
+        else:
+            values = c.velocity_rad_s if self.plan.mode is AmplifierMode.VELOCITY \
+                else c.position_rad
+            joint = np.zeros(N_JOINTS)
+            for m in MOTORS_BY_INDEX:
+                if m.unit == 1:
+                    joint[m.joint.index] = values[m.index]
+            self.driver.set_joint_setpoints(joint)
+        self.actuator["applied_number"] = cmd.number
+        self.actuator["applied_cycle"] = self.cycle
+
+    def run_cycle(self) -> None:
+        d = self.driver
+        t_start = time.monotonic()
+        d.begin_cycle()
+        self.cycle += 1
+        window = self.config.lockstep_read_window_s if self.lockstep else \
+            max(0.0, d.read_deadline - d.clock())
+        d.wait_samples(window)
+        record = d.end_cycle()
+        self._publish(record)
+        problems = platform_problems(self.segment, (DeviceKind.FTS, DeviceKind.IMU))
+        if problems and not d.safe:
+            d.enter_safe_state(DriverFault(FaultReason.DEVICE_SILENT,
+                                           "watchdog: " + "; ".join(map(str, problems))))
+        if d.safe:
+            self._write_cycle(time.monotonic_ns())
+            return
+        if self.lockstep:
+            _, pid, _ = self.ring.head()
+            deadline = time.monotonic() + self.config.lockstep_command_timeout_s if pid \
+                else None
+        else:
+            deadline = t_start + self.period_s - d.command_reserve_s - \
+                self.config.command_margin_s
+        cmd = self._command_wait(deadline)
+        if cmd is not None and not d.safe:
+            self._apply(cmd)
+        self.actuator["tail"] = self.ring.tail
+        if not d.safe:
+            d.send_commands()
+            for n, frames in self._frames_per_bus.items():
+                self.actuator["frames"][n - 1] += frames
+        self.segment.write("actuator", self.actuator)
+        if d.safe:
+            self._write_cycle(time.monotonic_ns())
+        self._rate_n += 1
+        now = time.monotonic()
+        if now - self._rate_t0 >= 1.0:
+            self.rate_hz = self._rate_n / (now - self._rate_t0)
+            self._rate_t0, self._rate_n = now, 0
+
+    def run(self) -> None:
+        """Cycle until stopped or in the safe state (then keep reporting until stopped)."""
+        next_t = time.monotonic()
+        if self.lockstep:  # the controller's attaching starts the clock
+            while not self._stop.is_set() and self.ring.head()[1] == 0:
+                self._status("waiting for the controller (lockstep)")
+                self._stop.wait(0.01)
+        last_status = 0.0
+        while not self._stop.is_set():
+            if self.driver.safe:
+                self._status(f"SAFE STATE: {self.fault}")
+                self._stop.wait(0.05)
+                continue
+            try:
+                self.run_cycle()
+            except AaubotError as exc:
+                if not self.driver.safe:
+                    self.driver.enter_safe_state(DriverFault(FaultReason.BUS_OFF, str(exc)))
+                continue
+            now = time.monotonic()
+            if now - last_status > 0.05:
+                self._status(f"cycle {self.cycle}")
+                last_status = now
+            if not self.lockstep:
+                next_t += self.period_s
+                delay = next_t - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -self.period_s:  # overran by a period: do not catch up
+                    next_t = time.monotonic()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        """Disable the amplifiers (control word 0) and release the buses."""
+        self.driver.close()
+        self._write_cycle(time.monotonic_ns())
+        self._status(f"stopped, amplifiers disabled{': ' + self.fault if self.fault else ''}",
+                     ServerState.STOPPED)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m aaubot.platform.servers.can_server --shm NAME --bus 1=pcan:... ...``"""
+    from aaubot.platform.servers.canbus import open_can_bus, parse_bus_specs
+
+    p = argparse.ArgumentParser(prog="aaubot-can-server", description=__doc__.split("\n")[0])
+    p.add_argument("--shm", required=True)
+    p.add_argument("--bus", action="append", default=[], metavar="N=IFACE:CHANNEL",
+                   help="CAN bus N (1..5, Table K.1), e.g. 1=pcan:PCAN_USBBUS1")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="can-server: %(message)s")
+    try:
+        seg = Segment.attach(args.shm)
+        specs = parse_bus_specs(args.bus)
+        if not specs:
+            raise DeviceError("no CAN bus given (--bus N=IFACE:CHANNEL)")
+        buses = {n: open_can_bus(s) for n, s in specs.items()}
+        server = CanServer(seg, buses)
+        server.start()
+    except AaubotError as exc:
+        print(f"can-server: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *a: server.stop())
+    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    try:
+        server.run()
+    finally:
+        server.close()
+        for b in buses.values():
+            b.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Opening a CAN bus from a device argument (seed 4.4.2: device paths as arguments).
+
+``<interface>:<channel>`` for any python-can interface, e.g. ``pcan:PCAN_USBBUS1`` (the
+seed's PEAK adapters), ``socketcan:can0``, ``virtual:aaubot-1`` (python-can's in-process
+bus: both ends must live in one process), or ``hub:<host>:<port>/<bus>`` for the CAN
+helper's multi-process loopback hub (:mod:`aaubot.platform.can.hub`, when present).
+A spec that does not open stops start-up with a :class:`DeviceError` naming it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import can
+
+from aaubot.errors import ConfigError, DeviceError
+
+__all__ = ["open_can_bus", "parse_bus_specs", "hub_available"]
+
+
+def hub_available() -> bool:
+    """Whether the multi-process loopback CAN transport is installed."""
+    return importlib.util.find_spec("aaubot.platform.can.hub") is not None
+
+
+def open_can_bus(spec: str) -> can.BusABC:
+    interface, sep, channel = spec.partition(":")
+    if not sep or not interface or not channel:
+        raise ConfigError(f"CAN bus {spec!r}: expected <interface>:<channel>, e.g. "
+                          "pcan:PCAN_USBBUS1 or virtual:aaubot-1")
+    if interface == "hub":
+        if not hub_available():
+            raise DeviceError(f"CAN bus {spec!r}: the loopback hub transport "
+                              "(aaubot.platform.can.hub) is not installed")
+        from aaubot.platform.can import hub  # type: ignore[attr-defined]
+
+        try:
+            return hub.open_bus(channel)  # adapter: the hub's client constructor
+        except (OSError, can.CanError, ValueError) as exc:
+            raise DeviceError(f"cannot open CAN bus {spec!r}: {exc}") from None
+    try:
+        return can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+    except (OSError, can.CanError, ValueError, ImportError, NotImplementedError) as exc:
+        raise DeviceError(f"cannot open CAN bus {spec!r}: {exc}") from None
+
+
+def parse_bus_specs(items: list[str]) -> dict[int, str]:
+    """``["1=pcan:PCAN_USBBUS1", ...]`` -> {1: "pcan:PCAN_USBBUS1", ...} (buses 1..5,
+    seed Table K.1)."""
+    out: dict[int, str] = {}
+    for item in items:
+        number, sep, spec = item.partition("=")
+        if not sep or not number.strip().isdigit() or not 1 <= int(number) <= 5:
+            raise ConfigError(f"CAN bus argument {item!r}: expected N=<interface>:<channel> "
+                              "with N in 1..5 (Table K.1)")
+        if int(number) in out:
+            raise ConfigError(f"CAN bus {number} given twice")
+        out[int(number)] = spec
+    return out

@@ -1,0 +1,379 @@
+"""The emulated robot: one virtual robot behind 23 EPOS, 6 Lorenz and 1 Xsens emulators.
+
+The device emulators speak the wire protocols (CANopen on the five buses, Lorenz SOSM and
+Xsens MTData2 on pseudo-terminals) and take their physics from one
+:class:`~aaubot.sim.robot.VirtualRobot` (DESIGN.md: software in the loop).
+
+Lockstep with the drivers (so that a platform run reproduces the in-process run): the
+virtual robot does not run on a clock; it advances one control period per SYNC cycle.
+
+* Every frame of the five buses goes through one dispatcher thread, stamped with the
+  *model* time (not the wall clock), so each EPOS emulator runs exactly
+  ``period / 1 ms`` regulator ticks per cycle (seed eq. 7.21: 1 ms).
+* When the SYNC of cycle k (k >= 2) has arrived on every bus, the emulators run their
+  first ``n - 1`` ticks of the period, which hands their demands (power stage, mode,
+  set-point: what the driver's RxPDOs and control words of cycle k-1 made of them) to
+  :class:`VirtualRobotMotor`; the demands become a :class:`CommandSet`, the virtual robot
+  steps one period with it and is read once (one noise draw per period, as in process).
+  Then the SYNC is delivered: the last tick returns the new motor sample and the TxPDOs
+  carry the state at ``t_k``.  Cycle 1 reports the initial state (no step), so cycle k's
+  readings are the state at ``(k - 1) * period``, as ``VirtualRobot.read`` after k - 1
+  steps.
+* The EPOS emulator (:mod:`aaubot.platform.can.epos_emulator`) is the protocol side: SDO,
+  NMT, PDO mappings, device state machine, following-error trip; the position/velocity
+  regulators and the trajectory generator's physics are the virtual robot's amplifiers
+  (:mod:`aaubot.sim.amplifier`).  In the profile modes the emulator's own profile
+  generator output is passed on as a POSITION / VELOCITY set-point held over the period
+  (an approximation: the POSITION, VELOCITY and CURRENT modes are exact).
+* The Lorenz and Xsens emulators stream on their own wall-clock threads from the newest
+  virtual-robot snapshot: the serial path is *not* lockstep (M5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+
+import can
+import canopen
+import numpy as np
+
+from aaubot.platform.can.epos_emulator import AmplifierDemand, EposEmulator, MotorSample
+from aaubot.platform.can.od import COB_SYNC, EPOS_SAMPLE_PERIOD_S
+from aaubot.platform.can.units import joint_units, pot_code_of_angle
+from aaubot.platform.shm.layout import (
+    EMULATION_DTYPE,
+    N_FTS_AMPLIFIERS,
+    DeviceKind,
+    Segment,
+    ServerRole,
+    ServerState,
+)
+from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
+from aaubot.robotio.interface import AmplifierMode, CommandSet, SensorSnapshot
+
+__all__ = ["VirtualRobotMotor", "LockstepEmulation", "command_from_demands",
+           "motor_samples", "main"]
+
+log = logging.getLogger(__name__)
+_UNITS = [joint_units(m.joint) for m in MOTORS_BY_INDEX]
+
+
+class VirtualRobotMotor:
+    """The :class:`~aaubot.platform.can.epos_emulator.MotorBackend` of one emulated EPOS:
+    keeps the last demand for the virtual robot and returns the sample the lockstep put
+    here (the motor's state at the end of the present period)."""
+
+    def __init__(self, sample: MotorSample):
+        self.sample = sample
+        self.demand: AmplifierDemand | None = None
+
+    def step(self, demand: AmplifierDemand) -> MotorSample:
+        self.demand = demand
+        return self.sample
+
+
+def command_from_demands(demands: list[AmplifierDemand | None]) -> CommandSet:
+    """The virtual robot's command set from the 23 emulated amplifiers' demands (motor
+    index order): EPOS units back to joint side through Table 5.2's gears (C5 signs)."""
+    mode = np.full(N_MOTORS, int(AmplifierMode.DISABLED))
+    pos = np.zeros(N_MOTORS)
+    vel = np.zeros(N_MOTORS)
+    cur = np.zeros(N_MOTORS)
+    for k, d in enumerate(demands):
+        if d is None or not d.enabled:
+            continue
+        u = _UNITS[k]
+        if d.mode in (AmplifierMode.POSITION, AmplifierMode.PROFILE_POSITION):
+            mode[k] = int(AmplifierMode.POSITION)
+            pos[k] = u.position_rad(d.position_qc)
+        elif d.mode in (AmplifierMode.VELOCITY, AmplifierMode.PROFILE_VELOCITY):
+            mode[k] = int(AmplifierMode.VELOCITY)
+            vel[k] = u.velocity_rad_s(d.velocity_rpm)
+        elif d.mode is AmplifierMode.CURRENT:
+            mode[k] = int(AmplifierMode.CURRENT)
+            cur[k] = u.current_a(d.current_ma)
+    return CommandSet(mode, pos, vel, cur)
+
+
+def motor_samples(snap: SensorSnapshot) -> list[MotorSample]:
+    """What each amplifier measures, from one virtual-robot snapshot: encoder (qc, as
+    homed at joint zero), velocity (rpm), current (mA), potentiometer (10-bit code)."""
+    out = []
+    for k, m in enumerate(MOTORS_BY_INDEX):
+        j = m.joint.index
+        u = _UNITS[k]
+        q = snap.joint_position_rad[j]
+        v = snap.joint_velocity_rad_s[j]
+        a = snap.joint_absolute_rad[j]
+        i = snap.motor_current_a[k]
+        out.append(MotorSample(
+            position_qc=u.position_qc(q) if math.isfinite(q) else 0,
+            velocity_rpm=u.velocity_rpm(v) if math.isfinite(v) else 0,
+            current_ma=u.current_ma(i) if math.isfinite(i) else 0,
+            potentiometer_code=pot_code_of_angle(a) if math.isfinite(a) else 512))
+    return out
+
+
+class _Tagger(can.Listener):
+    def __init__(self, bus: int, q: queue.Queue):
+        self.bus = bus
+        self.q = q
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.q.put((self.bus, msg))
+
+
+class LockstepEmulation:
+    """The emulated devices of the whole robot around one virtual robot.
+
+    ``buses``: bus number -> python-can bus (the emulator's side); ``serial``: also start
+    the six Lorenz and the Xsens emulators on ptys (their paths in :attr:`fts_paths`,
+    :attr:`imu_path`)."""
+
+    def __init__(self, buses: dict[int, can.BusABC], robot, segment: Segment | None = None,
+                 serial: bool = True):
+        self.robot = robot
+        self.segment = segment
+        self.period_s = robot.control_period_s
+        self.snapshot = robot.read()  # t = 0: the reading of cycle 1
+        samples = motor_samples(self.snapshot)
+        self.backends = [VirtualRobotMotor(s) for s in samples]
+        self.emulators: dict[int, EposEmulator] = {}  # motor index -> emulator
+        self.networks: dict[int, canopen.Network] = {}
+        self.buses = buses
+        self.model_time_s = 0.0
+        self.syncs = 0
+        self.steps = 0
+        self._queue: queue.Queue = queue.Queue()
+        self._pending_sync: dict[int, can.Message] = {}
+        for number, bus in sorted(buses.items()):
+            net = canopen.Network(bus)
+            self.networks[number] = net
+            for m in MOTORS_BY_INDEX:
+                if m.can_bus == number:
+                    emu = EposEmulator(m.node_id, self.backends[m.index])
+                    emu.attach(net)
+                    # one tick at t = 0 loads the initial sample (position actual for the
+                    # driver's start-up SDO reads); the clock origin half a tick off the
+                    # 1 ms grid keeps int() in the tick count away from rounding edges
+                    emu.advance_to(-1.5 * EPOS_SAMPLE_PERIOD_S)
+                    emu.advance_to(0.0)
+                    self.emulators[m.index] = emu
+        self._notifiers = [can.Notifier(bus, [_Tagger(n, self._queue)], 0.05)
+                           for n, bus in buses.items()]
+        self.fts_emulators: list = []
+        self.imu_emulator = None
+        self._wrench = {"right": self.snapshot.fts_right.as_array(),
+                        "left": self.snapshot.fts_left.as_array()}
+        if serial:
+            self._start_serial()
+        self._stop = threading.Event()
+        self._control_request = 0
+        self.fault_log: list[str] = []
+
+    # ---- serial devices ----------------------------------------------------------------
+    def _start_serial(self) -> None:
+        from aaubot.platform.calibration import ThreeBeamSensor
+        from aaubot.platform.serial.fts_layout import AMPLIFIERS, Foot
+        from aaubot.platform.serial.lorenz_emulator import LorenzAmplifierEmulator
+        from aaubot.platform.serial.sources import FootBridgeSignals
+        from aaubot.platform.serial.xsens_emulator import XsensEmulator
+
+        calibration = ThreeBeamSensor().calibration()
+        signals = {side: FootBridgeSignals(lambda t, s=side: self._wrench[s], calibration)
+                   for side in ("right", "left")}
+        for spec in AMPLIFIERS:  # seed Table 4.1 order
+            side = "right" if spec.foot is Foot.RIGHT else "left"
+            emu = LorenzAmplifierEmulator(spec.sw_id, spec.hw_id,
+                                          signals[side].for_beam(spec.beam),
+                                          noise_counts_rms=0.0)  # noise: the robot's own
+            self.fts_emulators.append(emu.start())
+        self.imu_emulator = XsensEmulator(lambda t: self.snapshot.imu).start()
+
+    @property
+    def fts_paths(self) -> list[str]:
+        return [e.port_path for e in self.fts_emulators]
+
+    @property
+    def imu_path(self) -> str | None:
+        return None if self.imu_emulator is None else self.imu_emulator.port_path
+
+    # ---- the lockstep ------------------------------------------------------------------
+    def _cycle(self) -> None:
+        self.syncs += 1
+        if self.syncs > 1:
+            t_next = (self.steps + 1) * self.period_s  # model time, no accumulated sum
+            pre = t_next - EPOS_SAMPLE_PERIOD_S  # all ticks but the last
+            for emu in self.emulators.values():
+                if emu.network is not None:
+                    emu.advance_to(pre)
+            demands = [b.demand if self.emulators[k].network is not None else None
+                       for k, b in enumerate(self.backends)]
+            self.robot.write(command_from_demands(demands))
+            self.robot.step()
+            self.steps += 1
+            self.snapshot = self.robot.read()
+            for backend, sample in zip(self.backends, motor_samples(self.snapshot),
+                                       strict=True):
+                backend.sample = sample
+            self._wrench = {"right": self.snapshot.fts_right.as_array(),
+                            "left": self.snapshot.fts_left.as_array()}
+            self.model_time_s = t_next
+        for number, msg in sorted(self._pending_sync.items()):
+            self.networks[number].notify(COB_SYNC, msg.data, self.model_time_s)
+        self._pending_sync.clear()
+
+    def poll(self, timeout_s: float = 0.05) -> bool:
+        """Deliver one received frame (False on timeout)."""
+        try:
+            number, msg = self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return False
+        if msg.is_error_frame or msg.is_remote_frame:
+            return True
+        if msg.arbitration_id == COB_SYNC:
+            self._pending_sync[number] = msg
+            if len(self._pending_sync) == len(self.networks):
+                self._cycle()
+                self.publish()
+            return True
+        self.networks[number].notify(msg.arbitration_id, msg.data, self.model_time_s)
+        return True
+
+    def run(self) -> None:
+        last_publish = 0.0
+        while not self._stop.is_set():
+            self.poll()
+            now = time.monotonic()
+            if now - last_publish > 0.1:
+                self.publish()
+                last_publish = now
+            self._serve_control()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    # ---- faults on request (tests, `platform up --unplug`) -----------------------------
+    def unplug(self, kind: DeviceKind, index: int) -> None:
+        """Pull a device's cable: an EPOS leaves its bus, an FTS/IMU pty closes."""
+        if kind is DeviceKind.EPOS:
+            self.emulators[index].detach()
+            what = f"EPOS node {MOTORS_BY_INDEX[index].node_id:#04x}"
+        elif kind is DeviceKind.FTS:
+            self.fts_emulators[index].close()
+            what = f"FTS amplifier {index}"
+        else:
+            self.imu_emulator.close()
+            what = "IMU"
+        self.fault_log.append(f"unplugged {what}")
+        log.warning("emulation: unplugged %s", what)
+
+    def _serve_control(self) -> None:
+        if self.segment is None:
+            return
+        req = self.segment.read("emu_control")
+        if int(req["request"]) > self._control_request:
+            self._control_request = int(req["request"])
+            self.unplug(DeviceKind(int(req["kind"])), int(req["index"]))
+
+    # ---- state for the supervisor and the tests -----------------------------------------
+    def publish(self) -> None:
+        if self.segment is None:
+            return
+        gt = self.robot.ground_truth()
+        rec = np.zeros(1, EMULATION_DTYPE)[0]
+        rec["time_s"] = gt.time_s
+        rec["steps"] = self.steps
+        rec["joint_position_rad"] = gt.joint_position_rad
+        rec["joint_velocity_rad_s"] = gt.joint_velocity_rad_s
+        rec["base_position_m"] = gt.base_position_m
+        rec["base_quat_wxyz"] = gt.base_quat_wxyz
+        rec["com_m"] = gt.com_m
+        for k, emu in self.emulators.items():
+            rec["drive_enabled"][k] = emu.enabled
+            rec["node_present"][k] = emu.network is not None
+        for k, emu in enumerate(self.fts_emulators[:N_FTS_AMPLIFIERS]):
+            rec["fts_present"][k] = emu._pty is not None and not emu._pty.closed
+        imu = self.imu_emulator
+        rec["imu_present"] = imu is not None and imu._pty is not None and not imu._pty.closed
+        self.segment.write("emulation", rec)
+        status = np.zeros(1, self.segment.record("servers").dtype)[0]
+        status["pid"] = _pid()
+        status["heartbeat_ns"] = time.monotonic_ns()
+        status["loops"] = self.syncs
+        status["state"] = int(ServerState.RUNNING)
+        status["message"] = (self.fault_log[-1] if self.fault_log else
+                             f"t = {gt.time_s:.3f} s").encode()[:159]
+        self.segment.write("servers", status, ServerRole.EMULATION)
+
+    def close(self) -> None:
+        self.stop()
+        for n in self._notifiers:
+            n.stop(0.5)
+        for emu in self.emulators.values():
+            if emu.network is not None:
+                emu.detach()
+        for e in self.fts_emulators:
+            e.close()
+        if self.imu_emulator is not None:
+            self.imu_emulator.close()
+
+
+def _pid() -> int:
+    import os
+
+    return os.getpid()
+
+
+# ---- the emulation process ---------------------------------------------------------------
+
+def build_robot(seed: int, period_s: float, q0_deg: list[float] | None):
+    from aaubot.sim.robot import SimConfig, VirtualRobot
+
+    q0 = None if q0_deg is None else np.radians(np.asarray(q0_deg, dtype=float))
+    return VirtualRobot(SimConfig(control_period_s=period_s, seed=seed), q0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m aaubot.platform.servers.emulation --shm NAME --bus 1=... ...``:
+    prints one JSON line with the pty paths when ready, then runs until SIGTERM."""
+    from aaubot.platform.servers.canbus import open_can_bus, parse_bus_specs
+
+    p = argparse.ArgumentParser(prog="aaubot-emulation", description=__doc__.split("\n")[0])
+    p.add_argument("--shm", required=True, help="platform shared-memory name")
+    p.add_argument("--bus", action="append", default=[], metavar="N=IFACE:CHANNEL",
+                   help="the emulator side of CAN bus N (1..5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--q0-deg", default=None, help="initial pose, 19 comma-separated deg")
+    p.add_argument("--no-serial", action="store_true")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="emulation: %(message)s")
+    seg = Segment.attach(args.shm)
+    specs = parse_bus_specs(args.bus)
+    buses = {n: open_can_bus(s) for n, s in specs.items()}
+    q0 = None if args.q0_deg is None else [float(v) for v in args.q0_deg.split(",")]
+    emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0), seg,
+                            serial=not args.no_serial)
+    signal.signal(signal.SIGTERM, lambda *a: emu.stop())
+    signal.signal(signal.SIGINT, lambda *a: emu.stop())
+    emu.publish()
+    print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path}), flush=True)
+    try:
+        emu.run()
+    finally:
+        emu.close()
+        for b in buses.values():
+            b.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

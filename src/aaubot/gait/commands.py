@@ -7,6 +7,7 @@ from pathlib import Path
 
 from aaubot.cli import float_list, print_json
 from aaubot.gait.params import SCHEMA, load_preset, parse_assignments, preset_names
+from aaubot.gait.trajectory import _jsonable
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -23,13 +24,16 @@ def _plan(args: argparse.Namespace) -> int:
     doc["meta_file"] = str(out.with_suffix(".meta.json"))
     doc["plots"] = [str(p) for p in plots]
     doc["parameters"] = params.to_json()
+    doc = _jsonable(doc)  # non-finite numbers (no ZMP: the robot would fall) -> null
     if args.json:
         print_json(doc)
     else:
         print(f"{doc['preset']} ({doc['method']}): {doc['duration_s']:.2f} s, "
               f"{doc['samples']} samples, {doc['speed_m_s']:.4g} m/s")
+        m = doc["stability_margin_m"]
         print(f"  stability margin ({doc['scored_point']}) "
-              f"{1000 * doc['stability_margin_m']:.2f} mm, index {doc['stability_index']} "
+              + ("undefined (ground would have to pull)" if m is None else f"{1000 * m:.2f} mm")
+              + f", index {doc['stability_index']} "
               f"(lower bound {1000 * doc['stability_lower_bound_m']:.0f} mm)")
         if doc["energy_j"] is not None:
             print(f"  energy {doc['energy_j']:.1f} J")
@@ -58,7 +62,8 @@ def _sweep(args: argparse.Namespace) -> int:
         if best is None:
             print("  no feasible candidate")
         else:
-            print(f"  best: margin {1000 * best['stability_margin_m']:.2f} mm, index "
+            m = best["stability_margin_m"]
+            print(f"  best: margin {'-inf' if m is None else f'{1000 * m:.2f}'} mm, index "
                   f"{best['stability_index']}, energy {best['energy_j']} J")
             print(f"  parameters: {best['parameters']}")
             print(f"  trajectory: {best['trajectory_file']}")

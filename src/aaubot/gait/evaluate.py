@@ -23,7 +23,7 @@ from aaubot.gait.task import TaskPlan, TaskSamples
 from aaubot.kinematics.batch import BatchKinematics
 from aaubot.kinematics.ik import IKStatus, InverseKinematics
 from aaubot.kinematics.support import support_polygon
-from aaubot.kinematics.zmp import zmp_from_links
+from aaubot.kinematics.zmp import ground_wrench_from_links
 from aaubot.robot.description import default_description
 
 LIMIT_TOLERANCE_RAD = 1e-9
@@ -147,8 +147,11 @@ class Evaluator:
         omega_dot = np.gradient(omega, time_s, axis=0)
         inertia = link_rot @ self.kin.inertia_local[None, None] @ np.swapaxes(link_rot, -1, -2)
         f = lambda a: a.reshape((N * C,) + a.shape[2:])  # noqa: E731
-        z = zmp_from_links(self.kin.mass, f(link_com), f(acc), f(inertia), f(omega),
-                           f(omega_dot))
+        F, M = ground_wrench_from_links(self.kin.mass, f(link_com), f(acc), f(inertia),
+                                        f(omega), f(omega_dot))
+        pulls = F[:, 2] <= 0  # the ground cannot pull: no ZMP (NaN, scored as unstable)
+        Fz = np.where(pulls, np.nan, F[:, 2])
+        z = np.stack([-M[:, 1] / Fz, M[:, 0] / Fz], axis=1)  # eq. 2.7-2.8 on z = 0
         return z.reshape(N, C, 2)
 
     # --- support polygons ---------------------------------------------------------------
@@ -190,7 +193,7 @@ class Evaluator:
             m = phase_index == i
             if m.any():
                 out[m] = batch_margin(polygons[i], points[m])
-        return out
+        return np.where(np.isnan(out), -np.inf, out)
 
     # --- whole evaluation -----------------------------------------------------------------
     def evaluate(self, plan: TaskPlan, time_s: np.ndarray, scored_point: str = "gcom",

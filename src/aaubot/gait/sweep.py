@@ -27,6 +27,7 @@ from scipy.stats import qmc
 
 from aaubot.errors import ConfigError
 from aaubot.gait.params import SCHEMA, GaitParameters, check_value
+from aaubot.gait.trajectory import _jsonable
 
 MARGIN_RESOLUTION_M = 1e-4
 """Margins closer than this rank as equal (the seed reports 0.0475 m); then index, energy."""
@@ -289,6 +290,7 @@ def run_sweep(params: GaitParameters, candidates: int, out_dir: Path, jobs: int 
                     "seed": seed, "candidates_requested": candidates,
                     "refine_rounds": refine,
                     "candidates_per_second": n_new / max(seconds, 1e-9)})
+    summary = _jsonable(summary)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False)
                                           + "\n")
     return summary
@@ -372,7 +374,8 @@ def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s:
             res = run_sweep(p, candidates, sub, jobs=jobs, seed=seed, ranges=ranges,
                             progress=progress, energy_top=0, plots=False, refine=refine)
             b = res["best"]
-            ok = b is not None and b["stability_margin_m"] >= 0.0
+            ok = (b is not None and b["stability_margin_m"] is not None
+                  and b["stability_margin_m"] >= 0.0)
             table.append({"cycle_time_s": T, "speed_m_s": v, "step_length_m": L,
                           "evaluated": res["evaluated"], "feasible": res["feasible"],
                           "reached": ok,
@@ -385,9 +388,9 @@ def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s:
                     v == best["speed_m_s"]
                     and b["stability_margin_m"] > best["stability_margin_m"]):
                 best = table[-1]
-    summary = {"preset": params.preset, "method": params.method, "seed": seed,
-               "max_speed_m_s": None if best is None else best["speed_m_s"], "best": best,
-               "table": table}
+    summary = _jsonable({"preset": params.preset, "method": params.method, "seed": seed,
+                         "max_speed_m_s": None if best is None else best["speed_m_s"],
+                         "best": best, "table": table})
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "speed.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return summary

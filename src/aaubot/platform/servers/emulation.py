@@ -354,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--q0-deg", default=None, help="initial pose, 19 comma-separated deg")
     p.add_argument("--no-serial", action="store_true")
+    p.add_argument("--can-server", action="store_true",
+                   help="also run the CAN server here, on python-can virtual buses sharing "
+                        "the --bus channels (no multi-process CAN transport: M4)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="emulation: %(message)s")
     seg = Segment.attach(args.shm)
@@ -362,17 +365,48 @@ def main(argv: list[str] | None = None) -> int:
     q0 = None if args.q0_deg is None else [float(v) for v in args.q0_deg.split(",")]
     emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0), seg,
                             serial=not args.no_serial)
-    signal.signal(signal.SIGTERM, lambda *a: emu.stop())
-    signal.signal(signal.SIGINT, lambda *a: emu.stop())
     emu.publish()
     print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path}), flush=True)
+    emu_thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
+    emu_thread.start()
+    server = None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *a: stop.set())
+    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    host_buses = {}
+    code = 0
     try:
-        emu.run()
+        if args.can_server:
+            from aaubot.errors import AaubotError
+            from aaubot.platform.servers.can_server import CanServer
+
+            host_buses = {n: open_can_bus(s) for n, s in specs.items()}
+            try:
+                server = CanServer(seg, host_buses)
+                server.start()
+            except AaubotError as exc:
+                print(f"can-server: error: {exc}", file=sys.stderr, flush=True)
+                return 2
+            can_thread = threading.Thread(target=server.run, name="can-server", daemon=True)
+            can_thread.start()
+        while not stop.is_set() and emu_thread.is_alive():
+            stop.wait(0.1)
     finally:
+        if server is not None:  # amplifiers off first, while the emulators still listen
+            server.stop()
+            can_thread.join(2.0)
+            server.close()
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and any(
+                    e.enabled for e in emu.emulators.values() if e.network is not None):
+                time.sleep(0.01)
+        emu.stop()
+        emu_thread.join(2.0)
+        emu.publish()
         emu.close()
-        for b in buses.values():
+        for b in list(buses.values()) + list(host_buses.values()):
             b.shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -1,0 +1,288 @@
+"""Sensor server 2 (six Lorenz FTS amplifiers on RS485, seed 4.4) and the IMU server.
+
+Both are the seed's sensor-server loop on the serial helper's drivers
+(:mod:`aaubot.platform.serial`): device paths are program arguments; a path that does not
+open, or a device that does not answer its start-up handshake, stops start-up with a
+message naming the path (seed 4.4.3: "the program can not start if the paths for the
+device file are not correct").  Running, every loop publishes each device's newest
+sample and its watchdog health (the drivers' own silence/give-up timers, seed 4.4.2's
+loop counter and 5 s limit) into the shared memory.
+
+The FTS server combines the three amplifiers of a foot into the foot's wrench through
+the calibration (eq. 3.4 with offset).  Which amplifier is which comes from the SW ID in
+its hello telegram (Table 4.1), not from the order of the paths.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from aaubot.errors import AaubotError, DeviceError
+from aaubot.platform.servers.watchdog import serial_health, write_device
+from aaubot.platform.shm.layout import (
+    FTS_DTYPE,
+    IMU_DTYPE,
+    SERVER_DTYPE,
+    DeviceHealth,
+    DeviceKind,
+    Segment,
+    ServerRole,
+    ServerState,
+    device_slot,
+)
+
+__all__ = ["FtsServer", "ImuServer", "main_fts", "main_imu"]
+
+log = logging.getLogger(__name__)
+
+
+class _SerialServer:
+    role: ServerRole
+    loop_period_s = 0.001
+
+    def __init__(self, segment: Segment):
+        self.segment = segment
+        self.loops = 0
+        self._stop = threading.Event()
+        self.rate_hz = 0.0
+        self._rate_t0 = time.monotonic()
+        self._rate_n = 0
+        self.message = "starting"
+
+    def status(self, state: ServerState) -> None:
+        rec = np.zeros(1, SERVER_DTYPE)[0]
+        rec["pid"] = os.getpid()
+        rec["heartbeat_ns"] = time.monotonic_ns()
+        rec["loops"] = self.loops
+        rec["rate_hz"] = self.rate_hz
+        rec["state"] = int(state)
+        rec["message"] = self.message.encode()[:159]
+        self.segment.write("servers", rec, self.role)
+
+    def publish(self) -> None:
+        raise NotImplementedError
+
+    def device_rate(self, slot: int, samples: int) -> float:
+        """Samples per second of one device over the last ~1 s."""
+        now = time.monotonic()
+        rates = self.__dict__.setdefault("_rates", {})
+        t0, n0, rate = rates.get(slot, (now, samples, 0.0))
+        if now - t0 >= 1.0:
+            rate = (samples - n0) / (now - t0)
+            t0, n0 = now, samples
+        rates[slot] = (t0, n0, rate)
+        return rate
+
+    def run(self) -> None:
+        last_status = 0.0
+        while not self._stop.is_set():
+            self.publish()
+            self.loops += 1
+            self._rate_n += 1
+            now = time.monotonic()
+            if now - self._rate_t0 >= 1.0:
+                self.rate_hz = self._rate_n / (now - self._rate_t0)
+                self._rate_t0, self._rate_n = now, 0
+            if now - last_status > 0.05:
+                self.status(ServerState.RUNNING)
+                last_status = now
+            self._stop.wait(self.loop_period_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+
+class FtsServer(_SerialServer):
+    """Sensor server 2: the six FTS amplifiers (any order of ``ports``)."""
+
+    role = ServerRole.RS485
+
+    def __init__(self, segment: Segment, ports: list[str], calibration=None,
+                 watchdog_timeout_s: float = 0.05, give_up_after_s: float = 5.0):
+        from aaubot.platform.calibration import ThreeBeamSensor
+        from aaubot.platform.serial.fts_layout import AMPLIFIERS, Foot
+        from aaubot.platform.serial.lorenz_driver import FtsAmplifierDriver, FtsFootReader
+
+        super().__init__(segment)
+        self.status(ServerState.STARTING)
+        self.calibration = calibration or ThreeBeamSensor().calibration()
+        self.drivers = []
+        try:
+            for port in ports:
+                d = FtsAmplifierDriver(port, watchdog_timeout_s=watchdog_timeout_s,
+                                       give_up_after_s=give_up_after_s)
+                d.start()  # DeviceError names the port
+                self.drivers.append(d)
+            self.slot_of = {}
+            for d in self.drivers:
+                if d.spec is None:
+                    raise DeviceError(f"FTS amplifier on {d.port} reports SW ID {d.sw_id}, "
+                                      "which is not in Table 4.1")
+                k = AMPLIFIERS.index(d.spec)
+                if k in self.slot_of.values():
+                    raise DeviceError(f"two ports answer as FTS amplifier SW ID {d.sw_id}")
+                self.slot_of[id(d)] = k
+            self.feet = {}
+            for foot, idx in ((Foot.RIGHT, 0), (Foot.LEFT, 1)):
+                mine = [d for d in self.drivers if d.spec.foot is foot]
+                if mine:
+                    self.feet[idx] = FtsFootReader(foot, mine, self.calibration)
+        except BaseException:
+            self.close()
+            raise
+        for d in self.drivers:
+            d.start_thread()
+        self.value = np.zeros(1, FTS_DTYPE)[0]
+        self.message = f"{len(self.drivers)} FTS amplifiers streaming"
+
+    def publish(self) -> None:
+        v = self.value
+        for d in self.drivers:
+            k = self.slot_of[id(d)]
+            st = d.status()
+            r = d.latest()
+            amp = v["amplifier"][k]
+            if r is not None:
+                amp["sequence"] = st.samples
+                amp["stamp_ns"] = int(r.received_s * 1e9)
+                amp["shear_counts"] = r.shear_counts
+                amp["bending_counts"] = r.bending_counts
+                amp["sw_id"] = r.sw_id
+                amp["counter"] = r.counter
+            health = serial_health(st.state)
+            if health is not DeviceHealth.OK:
+                self.message = st.last_error or f"FTS {d.port}: {st.state.value}"
+            slot = device_slot(DeviceKind.FTS, k)
+            write_device(self.segment, slot, health, st.samples, st.lost_samples,
+                         0 if r is None else int(r.received_s * 1e9),
+                         self.device_rate(slot, st.samples))
+        for idx, reader in self.feet.items():
+            foot = v["foot"][idx]
+            w = reader.wrench(max_age_s=0.05)
+            if w is None:
+                foot["valid"] = 0
+            else:
+                foot["valid"] = 1
+                foot["sequence"] += 1
+                foot["stamp_ns"] = time.monotonic_ns()
+                foot["wrench"][:3] = w.force_n
+                foot["wrench"][3:] = w.moment_nm
+        self.segment.write("fts", v)
+
+    def close(self) -> None:
+        for d in self.drivers:
+            d.stop()
+
+
+class ImuServer(_SerialServer):
+    """Sensor server 3: the Xsens MTi (the seed's unfinished part, 4.4)."""
+
+    role = ServerRole.IMU
+    loop_period_s = 0.002
+
+    def __init__(self, segment: Segment, port: str, watchdog_timeout_s: float = 0.05,
+                 give_up_after_s: float = 5.0):
+        from aaubot.platform.serial.xsens_driver import XsensDriver
+
+        super().__init__(segment)
+        self.status(ServerState.STARTING)
+        self.driver = XsensDriver(port, watchdog_timeout_s=watchdog_timeout_s,
+                                  give_up_after_s=give_up_after_s)
+        self.driver.start()
+        self.driver.start_thread()
+        self.value = np.zeros(1, IMU_DTYPE)[0]
+        self.message = "IMU streaming"
+
+    def publish(self) -> None:
+        st = self.driver.status()
+        r = self.driver.latest()
+        v = self.value
+        if r is not None:
+            s = r.data.as_imu_sample()
+            v["sequence"] = st.samples
+            v["stamp_ns"] = int(r.received_s * 1e9)
+            v["orientation_wxyz"] = s.orientation_wxyz
+            v["rate_of_turn_rad_s"] = s.rate_of_turn_rad_s
+            v["acceleration_m_s2"] = s.acceleration_m_s2
+            v["packet_counter"] = r.data.packet_counter or 0
+        health = serial_health(st.state)
+        v["valid"] = r is not None and health is DeviceHealth.OK
+        if health is not DeviceHealth.OK:
+            self.message = st.last_error or f"IMU: {st.state.value}"
+        self.segment.write("imu", v)
+        slot = device_slot(DeviceKind.IMU, 0)
+        write_device(self.segment, slot, health, st.samples, st.lost_samples,
+                     0 if r is None else int(r.received_s * 1e9),
+                     self.device_rate(slot, st.samples))
+
+    def close(self) -> None:
+        self.driver.stop()
+
+
+def _serve(server_factory, role: ServerRole, what: str, args) -> int:
+    logging.basicConfig(level=logging.ERROR, format=f"{what}: %(message)s")
+    try:
+        seg = Segment.attach(args.shm)
+    except AaubotError as exc:
+        print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        server = server_factory(seg)
+    except AaubotError as exc:
+        rec = np.zeros(1, SERVER_DTYPE)[0]
+        rec["pid"] = os.getpid()
+        rec["state"] = int(ServerState.STOPPED)
+        rec["message"] = str(exc).encode()[:159]
+        seg.write("servers", rec, role)
+        print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *a: server.stop())
+    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    server.status(ServerState.RUNNING)
+    try:
+        server.run()
+    finally:
+        server.close()
+        server.message = "stopped"
+        server.status(ServerState.STOPPED)
+    return 0
+
+
+def main_fts(argv: list[str] | None = None) -> int:
+    """``python -m aaubot.platform.servers.serial_servers fts --shm NAME --fts PATH ...``"""
+    p = argparse.ArgumentParser(prog="aaubot-fts-server")
+    p.add_argument("--shm", required=True)
+    p.add_argument("--fts", action="append", default=[], metavar="PATH",
+                   help="serial device of one FTS amplifier (repeat; any order)")
+    args = p.parse_args(argv)
+    if not args.fts:
+        print("fts-server: error: no FTS device path (--fts PATH)", file=sys.stderr)
+        return 2
+    return _serve(lambda seg: FtsServer(seg, args.fts), ServerRole.RS485, "fts-server", args)
+
+
+def main_imu(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="aaubot-imu-server")
+    p.add_argument("--shm", required=True)
+    p.add_argument("--imu", required=True, metavar="PATH", help="serial device of the MTi")
+    args = p.parse_args(argv)
+    return _serve(lambda seg: ImuServer(seg, args.imu), ServerRole.IMU, "imu-server", args)
+
+
+if __name__ == "__main__":
+    which = sys.argv[1] if len(sys.argv) > 1 else ""
+    if which == "fts":
+        sys.exit(main_fts(sys.argv[2:]))
+    if which == "imu":
+        sys.exit(main_imu(sys.argv[2:]))
+    print("usage: python -m aaubot.platform.servers.serial_servers fts|imu ...", file=sys.stderr)
+    sys.exit(2)
+

@@ -1,0 +1,268 @@
+"""The platform supervisor: creates the segment, starts every process, watches, stops.
+
+Processes of an emulated platform (``aaubot platform up --emulate``), each a separate
+Python program started with its device paths as arguments (seed 4.4.2):
+
+===================  ===============================================================
+emulation (+ CAN)    virtual robot, 23 EPOS emulators on 5 buses, 6 Lorenz and 1 Xsens
+                     emulator on ptys; the CAN server (sensor server 1 + actuator
+                     server) runs in this process on python-can ``virtual`` buses, as no
+                     multi-process CAN transport exists yet (M4)
+RS485 server         sensor server 2: six FTS amplifier drivers on the emulators' ptys
+IMU server           the Xsens driver on its pty
+mirror               read-only TCP mirror (when a port is given)
+===================  ===============================================================
+
+Shutdown (Ctrl-C, ``--seconds``, :meth:`Platform.close`): the CAN server first (control
+word "disable voltage" on every bus, then NMT pre-operational), then the serial servers,
+the mirror and the emulation; the report says whether any emulated amplifier was still
+enabled at the end (it must not be).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aaubot.errors import DeviceError
+from aaubot.platform.servers.watchdog import device_name
+from aaubot.platform.shm.layout import (
+    DEVICE_SLOTS,
+    EMU_CONTROL_DTYPE,
+    FLAGS_DTYPE,
+    DeviceHealth,
+    DeviceKind,
+    Segment,
+    ServerRole,
+    ServerState,
+)
+from aaubot.robotio.interface import AmplifierMode
+
+__all__ = ["Platform", "platform_status"]
+
+
+@dataclass
+class _Child:
+    name: str
+    role: ServerRole
+    proc: subprocess.Popen
+    log_path: str
+    first_line: dict | None = None
+
+    def stderr_tail(self, n: int = 5) -> str:
+        try:
+            with open(self.log_path, encoding="utf-8", errors="replace") as fh:
+                lines = [ln.strip() for ln in fh if ln.strip()
+                         and "VirtualBus was not properly" not in ln]
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+
+def _python_module(module: str, *args: str) -> list[str]:
+    return [sys.executable, "-m", module, *args]
+
+
+@dataclass
+class Platform:
+    """A running platform: its segment and processes."""
+
+    name: str
+    segment: Segment
+    children: list[_Child] = field(default_factory=list)
+    mirror_address: tuple[str, int] | None = None
+    fts_paths: list[str] = field(default_factory=list)
+    imu_path: str | None = None
+    _closed: bool = False
+
+    # ---- start ---------------------------------------------------------------------------
+    @classmethod
+    def start_emulated(cls, config) -> Platform:
+        """Start the emulated platform described by a
+        :class:`~aaubot.platform.robotio.PlatformConfig`."""
+        name = config.name or f"p{os.getpid()}-{time.monotonic_ns() % 100000}"
+        seg = Segment.create(name, config.period_s, replace=True)
+        flags = np.zeros(1, FLAGS_DTYPE)[0]
+        for m in config.enable:
+            flags["enable"][int(m)] = 1
+        flags["mode"] = int(AmplifierMode(config.mode))
+        flags["emulate"] = 1
+        flags["lockstep"] = int(config.lockstep)
+        seg.write("flags", flags)
+        plat = cls(name, seg)
+        try:
+            plat._start_children(config)
+        except BaseException:
+            plat.close()
+            raise
+        return plat
+
+    def _spawn(self, name: str, role: ServerRole, cmd: list[str], first_line: bool) -> _Child:
+        fd, log_path = tempfile.mkstemp(prefix=f"aaubot-{name}-", suffix=".log")
+        env = dict(os.environ)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if first_line else subprocess.DEVNULL,
+                                stderr=fd, stdin=subprocess.DEVNULL, env=env, text=True)
+        os.close(fd)
+        child = _Child(name, role, proc, log_path)
+        self.children.append(child)
+        return child
+
+    def _read_first_line(self, child: _Child, timeout_s: float) -> dict:
+        result: dict = {}
+
+        def reader() -> None:
+            line = child.proc.stdout.readline()
+            if line:
+                result.update(json.loads(line))
+
+        t = threading.Thread(target=reader, daemon=True)
+        t.start()
+        t.join(timeout_s)
+        if not result:
+            self._startup_failure(child, timeout_s)
+        child.first_line = result
+        return result
+
+    def _startup_failure(self, child: _Child, timeout_s: float) -> None:
+        code = child.proc.poll()
+        why = child.stderr_tail() or "no message"
+        if code is None:
+            raise DeviceError(f"{child.name} did not come up within {timeout_s:g} s: {why}")
+        raise DeviceError(f"{child.name} stopped during start-up (exit {code}): {why}")
+
+    def _start_children(self, config) -> None:
+        n = self.name
+        buses = [f"--bus={b}=virtual:aaubot-{n}-{b}" for b in range(1, 6)]
+        args = [f"--shm={n}", f"--seed={config.seed}", *buses, "--can-server"]
+        if config.q0_deg is not None:
+            args.append("--q0-deg=" + ",".join(f"{v:.9g}" for v in config.q0_deg))
+        emu = self._spawn("emulation+CAN server", ServerRole.CAN,
+                          _python_module("aaubot.platform.servers.emulation", *args), True)
+        paths = self._read_first_line(emu, config.start_timeout_s)
+        self.fts_paths, self.imu_path = paths["fts"], paths["imu"]
+        self._spawn("RS485 server", ServerRole.RS485, _python_module(
+            "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
+            *[f"--fts={p}" for p in self.fts_paths]), False)
+        self._spawn("IMU server", ServerRole.IMU, _python_module(
+            "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
+            f"--imu={self.imu_path}"), False)
+        if config.mirror_port is not None:
+            mirror = self._spawn("mirror", ServerRole.MIRROR, _python_module(
+                "aaubot.platform.servers.mirror", f"--shm={n}",
+                f"--port={config.mirror_port}"), True)
+            addr = self._read_first_line(mirror, config.start_timeout_s)
+            self.mirror_address = (addr["host"], int(addr["port"]))
+        self._wait_running(config.start_timeout_s)
+
+    def _wait_running(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        pending = {c.role: c for c in self.children}
+        while pending:
+            for role, child in list(pending.items()):
+                rec = self.segment.read("servers", role)
+                if child.proc.poll() is not None:
+                    self._startup_failure(child, timeout_s)
+                if ServerState(int(rec["state"])) in (ServerState.RUNNING, ServerState.FAULT) \
+                        and int(rec["pid"]) > 0 and (role is not ServerRole.CAN or
+                                                      b"starting" not in bytes(rec["message"])):
+                    del pending[role]
+            if time.monotonic() > deadline:
+                child = next(iter(pending.values()))
+                self._startup_failure(child, timeout_s)
+            time.sleep(0.02)
+
+    # ---- run -----------------------------------------------------------------------------
+    def status(self) -> dict:
+        return platform_status(self.segment, self.children)
+
+    def unplug(self, kind: DeviceKind, index: int) -> None:
+        """Ask the emulation to pull one device's cable (fault injection)."""
+        rec = np.zeros(1, EMU_CONTROL_DTYPE)[0]
+        prev = self.segment.read("emu_control")
+        rec["request"] = int(prev["request"]) + 1
+        rec["kind"] = int(kind)
+        rec["index"] = index
+        self.segment.write("emu_control", rec)
+
+    def dead_children(self) -> list[str]:
+        return [f"{c.name} exited ({c.proc.returncode}): {c.stderr_tail(2)}"
+                for c in self.children if c.proc.poll() is not None]
+
+    # ---- stop ----------------------------------------------------------------------------
+    def close(self, timeout_s: float = 10.0) -> dict:
+        """Stop every process (CAN server first) and report; unlinks the segment."""
+        if self._closed:
+            return {}
+        self._closed = True
+        report: dict = {}
+        try:
+            report = self.status()
+        except Exception:  # noqa: BLE001 - the report is best effort
+            report = {}
+        order = sorted(self.children, key=lambda c: c.role is not ServerRole.CAN)
+        # the emulation process first: it stops its CAN server (amplifiers off) before
+        # its emulators; then the serial servers and the mirror
+        for child in order:
+            if child.proc.poll() is None:
+                child.proc.send_signal(signal.SIGTERM)
+            try:
+                child.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                child.proc.kill()
+                child.proc.wait(2.0)
+        emu = self.segment.read("emulation")
+        enabled = [device_name(DeviceKind.EPOS, k) for k in range(len(emu["drive_enabled"]))
+                   if emu["drive_enabled"][k] and emu["node_present"][k]]
+        report["amplifiers_enabled_at_exit"] = enabled
+        report["exit_codes"] = {c.name: c.proc.returncode for c in self.children}
+        for child in self.children:
+            if child.proc.stdout is not None:
+                child.proc.stdout.close()
+            try:
+                os.unlink(child.log_path)
+            except OSError:
+                pass
+        self.segment.close()
+        return report
+
+
+def platform_status(segment: Segment, children: list[_Child] | None = None) -> dict:
+    """Per-server state and rate, per-device health and rate, cycle and safe state."""
+    servers = {}
+    for role in ServerRole:
+        rec = segment.read("servers", role)
+        if int(rec["pid"]) == 0 and int(rec["state"]) == 0:
+            continue
+        servers[role.name.lower()] = {
+            "state": ServerState(int(rec["state"])).name.lower(),
+            "rate_hz": round(float(rec["rate_hz"]), 1), "loops": int(rec["loops"]),
+            "message": bytes(rec["message"]).decode(errors="replace")}
+    devices: dict[str, list] = {"epos": [], "fts": [], "imu": []}
+    for slot, (kind, index) in enumerate(DEVICE_SLOTS):
+        rec = segment.read("devices", slot)
+        devices[kind.name.lower()].append({
+            "device": device_name(kind, index),
+            "health": DeviceHealth(int(rec["health"])).name.lower(),
+            "rate_hz": round(float(rec["rate_hz"]), 1), "samples": int(rec["samples"]),
+            "lost": int(rec["lost"])})
+    cyc = segment.read("cycle")
+    emu = segment.read("emulation")
+    out = {"cycle": int(cyc["cycle"]), "time_s": round(float(cyc["time_s"]), 4),
+           "safe_state": bool(cyc["safe_state"]), "servers": servers, "devices": devices,
+           "emulation_time_s": round(float(emu["time_s"]), 4)}
+    if children is not None:
+        dead = [f"{c.name} exited ({c.proc.returncode})" for c in children
+                if c.proc.poll() is not None]
+        if dead:
+            out["dead_processes"] = dead
+    return out

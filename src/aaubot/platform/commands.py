@@ -19,6 +19,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     _register_can(groups)
     from aaubot.platform.serial.commands import register_serial  # serial devices' commands
     register_serial(groups)
+    from aaubot.platform.up import register_core  # shared memory, servers: `platform up`
+    register_core(groups)
 
 
 def decode_subparsers(groups: dict[str, argparse._SubParsersAction]) \

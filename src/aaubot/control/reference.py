@@ -168,4 +168,24 @@ def weight_shift(shift_m: float = 0.06, seconds: float = 6.0, ramp_s: float = 2.
                                   name="weight-shift", frame="robot", desc=desc)
 
 
-__all__ = ["PHASES", "ReferenceSample", "Trajectory", "standing", "weight_shift"]
+def step_test(joint: int, step_rad: float, seconds: float = 10.0, t_step_s: float = 2.0,
+              q0_rad: np.ndarray | None = None, period_s: float = 0.004) -> Trajectory:
+    """Stand in ``q0`` (default: zero pose) and step one joint by ``step_rad`` at
+    ``t_step_s`` (the seed's tests: 5 deg on ankle roll theta_2 and on the arm theta_19,
+    Fig. 7.7, B.4)."""
+    from aaubot.robot.joints import Joint
+
+    j = Joint.parse(joint)
+    n = int(round(seconds / period_s)) + 1
+    q0 = np.zeros(N_JOINTS) if q0_rad is None else np.asarray(q0_rad, dtype=float)
+    q = np.tile(q0, (n, 1))
+    q[int(round(t_step_s / period_s)):, j.index] += step_rad
+    tr = Trajectory.from_arrays(period_s, q, phases=[SupportPhase.DSP_L] * n,
+                                name=f"step {j.joint_name} {np.degrees(step_rad):g} deg",
+                                frame="robot")
+    # a step has no rate: the reference's qd is zero (no feed-forward spike)
+    return Trajectory(period_s, tr.q_rad, np.zeros_like(tr.q_rad), tr.zmp_m, tr.gcom_m,
+                      tr.phase_index, tr.name, tr.notes)
+
+
+__all__ = ["PHASES", "ReferenceSample", "Trajectory", "standing", "step_test", "weight_shift"]

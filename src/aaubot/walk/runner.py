@@ -125,13 +125,34 @@ class WalkResult:
     artefacts: dict
 
 
-def plan_reference(tree: dict, gait: str, steps: int) -> tuple[Trajectory, dict]:
+def test_reference(gait: str, period: float, seconds: float) -> Trajectory | None:
+    """The standing tests as references: ``stand`` (zero pose) and ``step-<joint>-<deg>``
+    (a step on one joint at 2 s, seed Fig. 7.7 / B.4); None for a gait name."""
+    from aaubot.control.reference import standing, step_test
+
+    if gait == "stand":
+        return standing(seconds, period_s=period)
+    if gait.startswith("step-"):
+        try:
+            _, joint, deg = gait.split("-", 2)
+            return step_test(int(joint), np.radians(float(deg)), seconds, period_s=period)
+        except ValueError:
+            raise ConfigError(f"--gait {gait!r}: expected step-<joint number>-<degrees>, "
+                              "e.g. step-2-5") from None
+    return None
+
+
+def plan_reference(tree: dict, gait: str, steps: int, seconds: float | None = None
+                   ) -> tuple[Trajectory, dict]:
     """The gait plan at the control period, in the robot frame."""
     from aaubot.gait.plan import plan
 
     if steps < 0:
         raise ConfigError(f"--steps must be >= 0, got {steps}")
     period = float(tree["control"]["loop"]["period_s"])
+    test = test_reference(gait, period, 10.0 if seconds is None else seconds)
+    if test is not None:
+        return test, {}
     preset = GAIT_PRESETS.get(gait, gait)
     overrides = dict(tree["gait"])
     overrides.setdefault("control_rate_hz", 1.0 / period)
@@ -154,7 +175,7 @@ def plan_reference(tree: dict, gait: str, steps: int) -> tuple[Trajectory, dict]
     return tr, scores
 
 
-def make_controller(strategy: str, tree: dict):
+def make_controller(strategy: str, tree: dict, q0: np.ndarray | None = None):
     if strategy == "B":
         from aaubot.control.strategy_b import StrategyB
 
@@ -162,7 +183,7 @@ def make_controller(strategy: str, tree: dict):
     if strategy == "A":
         from aaubot.control.strategy_a import StrategyA
 
-        return StrategyA(tree["control"])
+        return StrategyA(tree["control"], q0)
     raise ConfigError(f"--strategy {strategy!r}: choose B or A")
 
 
@@ -241,10 +262,10 @@ def run_walk(opts: WalkOptions) -> WalkResult:
     if opts.strategy not in STRATEGIES:
         raise ConfigError(f"--strategy {opts.strategy!r}: choose B or A")
     tree = build_tree(opts.assignments)
-    reference, gait_scores = plan_reference(tree, opts.gait, opts.steps)
+    reference, gait_scores = plan_reference(tree, opts.gait, opts.steps, opts.seconds)
     ticks = reference.n if opts.seconds is None else int(round(opts.seconds / reference.period_s))
     robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
-    controller = make_controller(opts.strategy, tree)
+    controller = make_controller(opts.strategy, tree, reference.q_rad[0])
     supervisor = Supervisor(SupervisorConfig.from_dict(tree["control"]["supervisor"]))
     loop = ControlLoop(robot, controller, supervisor, reference)
     loop.reset()

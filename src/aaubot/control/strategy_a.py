@@ -1,0 +1,230 @@
+"""Control strategy A (seed 7.2, Fig. 7.1, 7.3, 7.6): LQG on the full linearised model,
+done so that it can stand on a free robot.
+
+Per support side (SSP-R, SSP-L) one discrete LQG on the 38-state model of eq. 5.29-5.30
+(:func:`aaubot.dynamics.linear.linearize`, ZOH at the control period, eq. 7.5):
+
+* **Flat support foot.**  The seed pinned the support *toe* (App. B.1), so its model let the
+  whole robot pivot on a 50 N m/rad toe spring -- an inverted pendulum the LQR had to
+  fight with 1e10-scaled weights, and which the floor of Webots never matched.  A foot
+  standing flat cannot turn about its toe joint: here the support toe's spring is made as
+  stiff as the sole's contact (``flat_foot_stiffness_nm_per_rad``), deviation K10.
+* **LQR with integral action** (the seed's own conclusion, 7.6): the state is augmented by
+  the integrals of the 17 actuated joints' errors, ``z(k+1) = z(k) + T (r - theta)``, and
+  ``u = u_0 + N_u r - L (x_hat - N_x r) - L_i z`` with the reference scaling of eq. 7.36
+  (``refi``) and ``u_0`` the model's gravity torque at the operating point.  The integral
+  takes up what the linear model misses: the other foot on the floor, Coulomb friction,
+  the real load split.
+* **Kalman filter** (eq. 7.10-7.14, steady-state gain) on the measured joint angles; the
+  passive toes have no encoder, so the inferred toe angle (:mod:`aaubot.control.estimation`)
+  is their measurement.
+* **Weights**: eq. 7.8 (Q, 38 values in state order) and eq. 7.9 (R, 19 inputs; the two toe
+  entries dropped: 17 actuated inputs here), times ``q_scale`` / ``r_scale``; the SSP-L
+  controller uses the mirror image (joint i of SSP-R <-> its mirror in SSP-L), as the seed
+  says the two are "done analogously".
+* **DSP blend** (eq. 5.31-5.33): ``u = rho u_L + (1 - rho) u_R`` with ``rho`` from the
+  estimated ZMP's distances to the feet (``dsp_blend = "zmp"``), the FTS load share
+  (``"force"``) or a constant (the seed's 0.5).  Both filters run every tick on the
+  blended input.
+
+The torques go to the amplifiers in current mode, ``I = tau / (n K_T G)`` on each of the
+``n`` motors of a joint: both motors of a dual joint carry the same current by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from aaubot.control.estimation import BodyStateEstimator
+from aaubot.control.loop import Proposal
+from aaubot.control.lqg import dlqr, kalman_gain, refi
+from aaubot.control.phase_observer import PhaseObserver, PhaseObserverConfig
+from aaubot.control.posture import MOTOR_JOINT
+from aaubot.control.reference import ReferenceSample, Trajectory
+from aaubot.control.zmp_estimator import ZmpEstimator, ZmpEstimatorConfig
+from aaubot.errors import ConfigError
+from aaubot.robot.description import MOTORS, default_description
+from aaubot.robot.joints import ACTUATED, N_JOINTS, TOES, Joint
+from aaubot.robot.wiring import MOTORS_BY_INDEX
+from aaubot.robotio.interface import AmplifierMode, SensorSnapshot
+
+SEED_Q = np.array([  # eq. 7.8: theta_1..theta_19, then theta_dot_1..theta_dot_19
+    330000, 180000, 600000, 18000, 980000, 800000, 400800, 900000, 900000, 1080000, 880000,
+    80000, 500000, 1800, 800000, 950000, 180, 100000, 100000,
+    60000, 10, 90050, 40000, 500000, 250000, 255000, 20000, 300000, 400000, 5085, 9040,
+    50000, 600, 8000, 100000, 20005, 16080, 16080], dtype=float)
+SEED_R = np.array([35, 25, 10, 30, 25, 20, 20, 500, 15, 2.5, 80, 3000, 3000, 10, 100, 20, 35,
+                   325, 325], dtype=float)  # eq. 7.9, inputs theta_1..theta_19
+MIRROR = np.array([13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 14, 15, 16, 18, 17])
+"""Index of each joint's left/right mirror (SSP-R joint i <-> SSP-L joint MIRROR[i])."""
+ACT = np.array([j.index for j in ACTUATED])
+
+
+@dataclass(frozen=True)
+class StrategyAConfig:
+    q_scale: float = 1.0
+    r_scale: float = 1.0
+    integral_weight: float = 1e4
+    kalman_q: float = 1e-5
+    kalman_r: float = 1e-5
+    dsp_blend: str = "zmp"  # "zmp" | "force" | a number in [0, 1]
+    flat_foot_stiffness_nm_per_rad: float = 2e4
+    max_integral_rad_s: float = 0.5
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StrategyAConfig:
+        blend = d["dsp_blend"]
+        if isinstance(blend, str) and blend not in ("zmp", "force"):
+            raise ConfigError("control.strategy_a.dsp_blend must be zmp, force or a number")
+        if not isinstance(blend, str) and not 0.0 <= float(blend) <= 1.0:
+            raise ConfigError("control.strategy_a.dsp_blend must lie in [0, 1]")
+        return cls(float(d["q_scale"]), float(d["r_scale"]), float(d["integral_weight"]),
+                   float(d["kalman_q"]), float(d["kalman_r"]),
+                   blend if isinstance(blend, str) else float(blend),
+                   float(d["flat_foot_stiffness_nm_per_rad"]), float(d["max_integral_rad_s"]))
+
+
+class SupportLQG:
+    """One side's LQG with integral action on the flat-foot linear model."""
+
+    def __init__(self, support: str, cfg: StrategyAConfig, period_s: float,
+                 theta0: np.ndarray):
+        from aaubot.dynamics.linear import linearize
+        from aaubot.dynamics.rigid import PinnedToeDynamics
+
+        dyn = PinnedToeDynamics(support)
+        toe = Joint.RIGHT_TOE if support == "right" else Joint.LEFT_TOE
+        dyn.toe_stiffness[toe.index] = cfg.flat_foot_stiffness_nm_per_rad
+        lin = linearize(dyn, theta0=theta0, sample_time_s=period_s)
+        self.support = support
+        self.lin = lin
+        n, m = lin.Ad.shape[0], lin.Bd.shape[1]
+        Phi, Gamma = lin.Ad, lin.Bd
+        q = SEED_Q.copy()
+        r = SEED_R.copy()
+        if support == "left":  # the mirror image of the SSP-R weights
+            q = np.concatenate([q[:N_JOINTS][MIRROR], q[N_JOINTS:][MIRROR]])
+            r = r[MIRROR]
+        Q = np.diag(q * cfg.q_scale)
+        R = np.diag(r[ACT] * cfg.r_scale)
+        Hr = np.zeros((len(ACT), n))
+        Hr[np.arange(len(ACT)), ACT] = 1.0
+        T = period_s
+        Phi_a = np.block([[Phi, np.zeros((n, len(ACT)))], [-T * Hr, np.eye(len(ACT))]])
+        Gamma_a = np.vstack([Gamma, np.zeros((len(ACT), m))])
+        La = dlqr(Phi_a, Gamma_a, block_diag(Q, cfg.integral_weight * np.eye(len(ACT))), R)
+        self.L, self.Li = La[:, :n], La[:, n:]
+        H = np.hstack([np.eye(N_JOINTS), np.zeros((N_JOINTS, N_JOINTS))])
+        self.K = kalman_gain(Phi, H, cfg.kalman_q * np.eye(n), cfg.kalman_r * np.eye(N_JOINTS))
+        self.Nx, self.Nu = refi(Phi, Gamma, Hr)
+        self.Phi, self.Gamma, self.H, self.T = Phi, Gamma, H, T
+        self.x0 = np.concatenate([lin.theta0_rad, np.zeros(N_JOINTS)])
+        self.u0 = lin.tau0_nm[ACT]
+        self.max_integral = cfg.max_integral_rad_s
+        self.closed_loop_poles = np.linalg.eigvals(Phi_a - Gamma_a @ La)
+        self.reset()
+
+    def reset(self) -> None:
+        self.dx = np.zeros(self.Phi.shape[0])
+        self.z = np.zeros(len(ACT))
+        self._started = False
+
+    def update(self, theta_meas: np.ndarray, r_act: np.ndarray, u_prev: np.ndarray
+               ) -> np.ndarray:
+        """Measured 19 angles, reference of the 17 actuated ones, last applied torque (17)
+        -> this side's torque (17)."""
+        y = theta_meas - self.x0[:N_JOINTS]
+        if not self._started:
+            self.dx[:N_JOINTS] = y
+            self._started = True
+        pred = self.Phi @ self.dx + self.Gamma @ (u_prev - self.u0)
+        self.dx = pred + self.K @ (y - self.H @ pred)
+        r_dev = r_act - self.x0[ACT]
+        self.z = np.clip(self.z + self.T * (r_act - theta_meas[ACT]), -self.max_integral,
+                         self.max_integral)
+        return self.u0 + self.Nu @ r_dev - self.L @ (self.dx - self.Nx @ r_dev) \
+            - self.Li @ self.z
+
+
+class StrategyA:
+    """Strategy A (module docstring); explicit state, :meth:`reset`."""
+
+    name = "A"
+
+    def __init__(self, cfg: dict, theta0: np.ndarray | None = None):
+        self.cfg = StrategyAConfig.from_dict(cfg["strategy_a"])
+        self.period_s = float(cfg["loop"]["period_s"])
+        self._theta0 = np.zeros(N_JOINTS) if theta0 is None else np.asarray(theta0, float)
+        self.estimator = BodyStateEstimator()
+        self.zmp_estimator = ZmpEstimator(ZmpEstimatorConfig.from_dict(cfg["zmp_estimator"]),
+                                          self.estimator.foot_mass_kg)
+        self.phase_observer = PhaseObserver(PhaseObserverConfig.from_dict(cfg["phase_observer"]))
+        self.sides = {s: SupportLQG(s, self.cfg, self.period_s, self._theta0)
+                      for s in ("left", "right")}
+        desc = default_description()
+        n_of = np.array([desc.joint(s.joint).n_motors for s in MOTORS_BY_INDEX])
+        ktg = np.array([MOTORS[desc.joint(s.joint).motor].torque_constant_nm_per_a
+                        * desc.joint(s.joint).gear_ratio for s in MOTORS_BY_INDEX])
+        self._amp_per_nm = 1.0 / (n_of * ktg)
+        self._tau_max = np.array([desc.joint(j).max_torque_nm for j in ACTUATED])
+        self.proposal = Proposal()
+        self.proposal.mode[:] = int(AmplifierMode.CURRENT)
+        self._col = np.array([list(ACT).index(j) for j in MOTOR_JOINT])
+        from aaubot.control.strategy_b import Diagnostics
+
+        self._Diag = Diagnostics
+        self.reset(None)
+
+    def reset(self, reference: Trajectory | None) -> None:
+        q0 = self._theta0 if reference is None else reference.q_rad[0]
+        self.estimator.reset(q0)
+        self.phase_observer.reset(reference.phase(0) if reference is not None else
+                                  self.phase_observer.phase)
+        for s in self.sides.values():
+            s.reset()
+        self.u = self.sides["left"].u0.copy() * 0.5 + self.sides["right"].u0.copy() * 0.5
+        self.rho = 0.5
+        self.diag = self._Diag(phase=self.phase_observer.phase)
+
+    def _rho(self, zmp, body) -> float:
+        b = self.cfg.dsp_blend
+        if not isinstance(b, str):
+            return float(b)
+        fl, fr = body.feet["left"].fz_n, body.feet["right"].fz_n
+        if b == "force" or zmp.zmp_m is None:
+            tot = fl + fr
+            return 0.5 if tot <= 1.0 else float(np.clip(fl / tot, 0.0, 1.0))
+        pl = body.feet["left"].sole_position_m[:2]
+        pr = body.feet["right"].sole_position_m[:2]
+        dl, dr = np.linalg.norm(pl - zmp.zmp_m), np.linalg.norm(pr - zmp.zmp_m)
+        return float(np.clip(dr / (dl + dr), 0.0, 1.0)) if dl + dr > 0 else 0.5  # eq. 5.32
+
+    def update(self, snap: SensorSnapshot, ref: ReferenceSample) -> Proposal:
+        body = self.estimator.update(snap)
+        zmp = self.zmp_estimator.update(snap, body)
+        phase = self.phase_observer.update(body)
+        theta = snap.joint_position_rad.copy()
+        for t, side in zip(TOES, ("right", "left"), strict=True):
+            if not np.isfinite(theta[t.index]):
+                theta[t.index] = body.feet[side].toe_rad
+        theta = np.where(np.isfinite(theta), theta, ref.q_rad)
+        rho = self._rho(zmp, body)
+        if not phase.is_double_support:  # single support: that side's controller only
+            rho = 1.0 if phase.side == "left" else 0.0
+        r_act = ref.q_rad[ACT]
+        u_l = self.sides["left"].update(theta, r_act, self.u)
+        u_r = self.sides["right"].update(theta, r_act, self.u)
+        u = np.clip(rho * u_l + (1.0 - rho) * u_r, -self._tau_max, self._tau_max)
+        self.u, self.rho = u, rho
+        p = self.proposal
+        p.position_rad[:] = ref.q_rad[MOTOR_JOINT]
+        p.velocity_rad_s[:] = 0.0
+        p.current_a[:] = u[self._col] * self._amp_per_nm
+        self.diag = self._Diag(body, zmp, phase, ref.q_rad.copy(), (0.0, 0.0), None)
+        return p
+
+
+__all__ = ["MIRROR", "SEED_Q", "SEED_R", "StrategyA", "StrategyAConfig", "SupportLQG"]

@@ -104,6 +104,9 @@ def _register_can(groups: dict[str, argparse._SubParsersAction]) -> None:
                    help="inprocess: buses, emulators and driver in one process (exact bus "
                         "timing); hub: buses and emulators in a hub process on 127.0.0.1 TCP, "
                         "the driver in this one (host latency counts)")
+    p.add_argument("--watchdog-cycles", type=int, default=5, metavar="N",
+                   help="cycles without a node's TxPDO before the safe state (default 5; 0 "
+                        "= off, to measure an overfull plan's losses to the end)")
     p.add_argument("--epos-latency-us", type=float, default=0.0, metavar="US",
                    help="assumed EPOS delay from SYNC to its TxPDOs, microseconds (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -169,7 +172,7 @@ def _cmd_selftest(args) -> int:
     report = selftest(args.seconds, args.rate, _plan_of(args), realtime=not args.simulated_time,
                       busy_core=args.busy_core,
                       sync_response_delay_s=args.epos_latency_us * 1e-6,
-                      transport=args.transport)
+                      transport=args.transport, watchdog_cycles=args.watchdog_cycles)
     if args.json:
         print_json(report)
     else:

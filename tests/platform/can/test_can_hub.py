@@ -32,11 +32,14 @@ def hub_process():
         proc.kill()
 
 
-def _sender(port: int, frames: list[tuple[int, bytes]], at: float) -> None:
+def _sender(port: int, frames: list[tuple[int, bytes]], conn) -> None:
     bus = HubCanBus(f"{port}/1", name="child", fifo=False)
+    conn.send("connected")
+    at = conn.recv()
     for cid, data in frames:  # all stamped for the same future instant: they arbitrate
         bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False,
                              timestamp=at))
+    conn.send("sent")
     time.sleep(max(0.0, at - time.monotonic()) + 0.5)
     bus.shutdown()
 
@@ -46,9 +49,14 @@ def test_arbitration_and_bit_time_across_processes(hub_process):
     rx = HubCanBus(f"{port}/1", name="rx")
     frames = [(0x7E0, b"\x11" * 8), (0x7F0, b""), (0x7D0, b"\x22" * 8)]
     ctx = mp.get_context("spawn")
-    at = time.monotonic() + 3.0  # after the child process has started and connected
-    child = ctx.Process(target=_sender, args=(port, frames, at))
+    parent, child_end = ctx.Pipe()
+    child = ctx.Process(target=_sender, args=(port, frames, child_end))
     child.start()
+    assert parent.poll(60) and parent.recv() == "connected"
+    at = time.monotonic() + 1.0  # the child queues all three well before this instant
+    parent.send(at)
+    assert parent.poll(30) and parent.recv() == "sent"
+    sent_by = time.monotonic()
     got = []
     deadline = time.monotonic() + 15.0
     while len(got) < 3 and time.monotonic() < deadline:
@@ -57,6 +65,7 @@ def test_arbitration_and_bit_time_across_processes(hub_process):
             got.append(m)
     child.join(timeout=10)
     rx.shutdown()
+    assert sent_by < at, "the child was too slow to queue its frames before the instant"
     assert [m.arbitration_id for m in got] == [0x7D0, 0x7E0, 0x7F0]  # lowest id first
     # Back to back: each end of frame follows the previous by exactly the frame's bits at
     # 1 Mbit/s (tolerance: float rounding of the monotonic timestamps only).

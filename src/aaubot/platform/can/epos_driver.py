@@ -112,7 +112,7 @@ class DriverConfig:
     gains: PositionRegulatorGains = SEED_POSITION_GAINS
     max_following_error_qc: int = 2000  # seed 7.5 "2000 ticks" (0x6065 default)
     sdo_timeout_s: float = 0.3
-    watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> device silent
+    watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> silent; 0 = off
     profile_velocity_rpm: int = 5000  # profile position mode (0x6081)
     profile_acceleration_rpm_s: int = 100_000  # 0x6083 / 0x6084
     enable_timeout_s: float = 0.5
@@ -120,8 +120,8 @@ class DriverConfig:
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
             raise ValueError(f"rate must be > 0 Hz, got {self.rate_hz}")
-        if self.watchdog_cycles < 1:
-            raise ValueError("watchdog_cycles must be >= 1")
+        if self.watchdog_cycles < 0:
+            raise ValueError("watchdog_cycles must be >= 0 (0 switches the watchdog off)")
 
     @property
     def period_s(self) -> float:
@@ -533,14 +533,16 @@ class EposDriver:
             self.cycle_index += 1
             self._silent_cycles[self._active & ~fresh] += 1
             self._silent_cycles[fresh] = 0
-        silent = np.flatnonzero(self._silent_cycles >= self.config.watchdog_cycles)
+        silent = np.flatnonzero(self._silent_cycles >= self.config.watchdog_cycles) \
+            if self.config.watchdog_cycles else np.zeros(0, dtype=np.int64)
         if silent.size and not self.safe:
             m = MOTORS_BY_INDEX[int(silent[0])]
             names = ", ".join(f"{MOTORS_BY_INDEX[i].node_id:#04x}" for i in silent)
             self.enter_safe_state(DriverFault(
                 FaultReason.DEVICE_SILENT, f"no TxPDO from node(s) {names} for "
                 f"{self.config.watchdog_cycles} cycles (first: {m.name} on bus {m.can_bus}): "
-                "unplugged or dead", m.can_bus, m.node_id, time_s=self.clock()))
+                "unplugged, dead, or the PDO plan does not fit the cycle", m.can_bus,
+                m.node_id, time_s=self.clock()))
         return record
 
     def send_commands(self) -> None:

@@ -188,6 +188,9 @@ class ThroughputResult:
 
 
 LEFT_ARM = Joint.LEFT_SHOULDER_PITCH
+WARMUP_CYCLES = 10
+"""Cycles at the start not checked for repeated left-arm values (the motor is still
+accelerating into the ramp; the seed checked only the last 1000 samples, App. I.1)."""
 RAMP_RATE_RAD_S = 0.1
 RAMP_LOW_RAD = -0.5  # inside Table 5.3's -33..+6 deg of the arm
 
@@ -258,7 +261,7 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         samples += n_active
         lost += n_active - int(np.count_nonzero(record.fresh & drv._active))
         qc = int(drv.position_qc[left_motor.index])
-        if previous_qc is not None and qc == previous_qc:
+        if previous_qc is not None and qc == previous_qc and len(sync_times) > WARMUP_CYCLES:
             repeated += 1
         previous_qc = qc
         drv.set_joint_setpoints(command(t_sync - t0 + period))
@@ -313,20 +316,24 @@ def register_selftest_extension(name: str, fn: Callable[[float, float], dict]) -
 
 def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = True,
              busy_core: bool = False, sync_response_delay_s: float = 0.0,
-             transport: str = "inprocess") -> dict:
+             transport: str = "inprocess", watchdog_cycles: int = 5) -> dict:
     """``aaubot platform selftest --emulate``: the App. I test on the emulated platform.
 
     ``transport``: ``inprocess`` (buses, emulators and driver in this process; exact bus
     timing, emulation lag never counted) or ``hub`` (buses and emulators in a hub process,
-    the driver here over TCP: host-side latency counts, as the seed's did)."""
+    the driver here over TCP: host-side latency counts, as the seed's did).
+    ``watchdog_cycles`` = 0 lets an overfull plan run to the end instead of tripping the
+    driver's silent-node watchdog (the seed had none)."""
     cycles = max(1, int(round(seconds * rate_hz)))
+    config = DriverConfig(plan=plan, rate_hz=rate_hz, watchdog_cycles=watchdog_cycles)
     if transport == "hub":
         if not realtime:
             raise ConfigError("the hub transport runs in real time only")
-        platform = HubCanPlatform(plan, rate_hz)
+        platform = HubCanPlatform(plan, rate_hz, driver_config=config)
     elif transport == "inprocess":
         platform = EmulatedCanPlatform(plan, rate_hz, realtime=realtime,
-                                       sync_response_delay_s=sync_response_delay_s)
+                                       sync_response_delay_s=sync_response_delay_s,
+                                       driver_config=config)
     else:
         raise ConfigError(f"transport must be inprocess or hub, got {transport!r}")
     try:
@@ -360,6 +367,7 @@ def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = Tru
         "cycles": result.cycles,
         "overrun_cycles": result.overruns,
         "realtime": realtime,
+        "watchdog_cycles": watchdog_cycles,
         "other_core_busy": busy_core,
         "plan": plan.describe(),
         "bus_occupancy_worst_fraction": {str(b): round(budget[b].occupancy_fraction, 4)

@@ -71,7 +71,7 @@ def _summary(status: dict) -> str:
         parts.append(f"{group}[{','.join(f'{k}={v}' for k, v in sorted(health.items()))}"
                      f"{rate}]")
     if status["safe_state"]:
-        parts.append("SAFE STATE: " + status["servers"].get("can", {}).get("message", ""))
+        parts.append(status["servers"].get("can", {}).get("message", "SAFE STATE"))
     return "  ".join(parts)
 
 

@@ -98,9 +98,14 @@ class CanServer:
         self.config = config or CanServerConfig()
         flags = segment.read("flags")
         self.lockstep = bool(flags["lockstep"])
+        # Emulated devices answer when the emulation gets to it, not within the bus time
+        # of real amplifiers: with them a cycle waits for its TxPDOs (wide read window)
+        # and the rate is what the emulation sustains, <= 1 / period (M6).
+        self.wide_window = self.lockstep or bool(flags["emulate"])
         self.plan = plan_from_flags(flags)
         self.period_s = segment.period_s
-        rate = 1.0 / (self.config.lockstep_read_window_s if self.lockstep else self.period_s)
+        rate = 1.0 / (self.config.lockstep_read_window_s if self.wide_window
+                      else self.period_s)
         self.driver = EposDriver(buses, DriverConfig(plan=self.plan, rate_hz=rate,
                                                      watchdog_cycles=self.config.watchdog_cycles),
                                  on_fault=self._on_fault)
@@ -241,7 +246,7 @@ class CanServer:
         t_start = time.monotonic()
         d.begin_cycle()
         self.cycle += 1
-        window = self.config.lockstep_read_window_s if self.lockstep else \
+        window = self.config.lockstep_read_window_s if self.wide_window else \
             max(0.0, d.read_deadline - d.clock())
         d.wait_samples(window)
         record = d.end_cycle()
@@ -258,8 +263,8 @@ class CanServer:
             deadline = time.monotonic() + self.config.lockstep_command_timeout_s if pid \
                 else None
         else:
-            deadline = t_start + self.period_s - d.command_reserve_s - \
-                self.config.command_margin_s
+            deadline = max(time.monotonic(), t_start + self.period_s - d.command_reserve_s
+                           - self.config.command_margin_s)
         cmd = self._command_wait(deadline)
         if cmd is not None and not d.safe:
             self._apply(cmd)

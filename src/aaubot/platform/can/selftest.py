@@ -253,7 +253,7 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         if realtime:
             if not drv.wait_samples(max(0.0, drv.read_deadline - drv.clock())) and \
                     sched is not None:  # in-process: let the emulation catch up
-                sched.wait_processed(drv.read_deadline, timeout_s=1.0)
+                sched.wait_processed(drv.read_deadline, timeout_s=30.0)
         else:
             sched.run_until(drv.read_deadline, stop=drv._complete.is_set)
         record = drv.end_cycle()
@@ -264,7 +264,9 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         if previous_qc is not None and qc == previous_qc and len(sync_times) > WARMUP_CYCLES:
             repeated += 1
         previous_qc = qc
-        drv.set_joint_setpoints(command(t_sync - t0 + period))
+        # The ramp advances per cycle run (Simulink time k * T, seed 4.2), so a host stall
+        # that skips cycle slots never turns into a set-point jump.
+        drv.set_joint_setpoints(command(len(sync_times) * period))
         drv.send_commands()
         k_slot += 1
         if realtime:

@@ -76,12 +76,13 @@ def _summary(status: dict) -> str:
 
 
 def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
-           unplug: list[tuple[str, int, float]], as_json: bool, out=sys.stdout) -> int:
+           unplug: list[tuple[str, int, float]], as_json: bool, out=None) -> int:
     from aaubot.platform.robotio import PlatformConfig
     from aaubot.platform.servers.supervisor import Platform
     from aaubot.platform.shm.layout import DeviceKind
     from aaubot.robotio.interface import AmplifierMode
 
+    out = sys.stdout if out is None else out
     config = PlatformConfig(mode=AmplifierMode[mode.upper()], lockstep=False,
                             mirror_port=mirror_port, seed=seed)
     plat = Platform.start_emulated(config)

@@ -22,6 +22,7 @@ import numpy as np
 from aaubot.gait.task import TaskPlan, TaskSamples
 from aaubot.kinematics.batch import BatchKinematics
 from aaubot.kinematics.ik import IKStatus, InverseKinematics
+from aaubot.kinematics.rotations import rot_y
 from aaubot.kinematics.support import support_polygon
 from aaubot.kinematics.zmp import ground_wrench_from_links
 from aaubot.robot.description import default_description
@@ -263,7 +264,7 @@ class Evaluator:
             p = s.sole_position_m[side]
             R = s.foot_rotation[side]
             z_heel = p[..., 2] + (R @ np.array([-heel, 0.0, 0.0]))[..., 2]
-            toe_R = R @ _rot_y_batch(s.toe_rad[side])
+            toe_R = R @ rot_y(s.toe_rad[side])
             z_tip = p[..., 2] + (toe_R @ np.array([f.toe_length_m, 0.0, 0.0]))[..., 2]
             low.append(np.minimum(np.minimum(p[..., 2], z_heel), z_tip))
         return np.minimum(*low)
@@ -277,12 +278,6 @@ class Evaluator:
                   (pl[..., 0] - heel <= pr[..., 0] + f.toe_length_m)
         gap = (pl[..., 1] - pr[..., 1]) - f.sole_width_m
         return np.where(overlap, gap, np.inf)
-
-
-def _rot_y_batch(a: np.ndarray) -> np.ndarray:
-    from aaubot.kinematics.rotations import rot_y
-
-    return rot_y(a)
 
 
 def batch_margin(polygons: list[np.ndarray], points: np.ndarray) -> np.ndarray:

@@ -68,6 +68,16 @@ class _Child:
         return " | ".join(lines[-n:])
 
 
+def _die_with_parent() -> None:
+    """Child side (Linux): SIGTERM when the supervisor dies, so no server outlives it."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _python_module(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", module, *args]
 
@@ -111,7 +121,8 @@ class Platform:
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if first_line else subprocess.DEVNULL,
-                                stderr=fd, stdin=subprocess.DEVNULL, env=env, text=True)
+                                stderr=fd, stdin=subprocess.DEVNULL, env=env, text=True,
+                                preexec_fn=_die_with_parent)
         os.close(fd)
         child = _Child(name, role, proc, log_path)
         self.children.append(child)

@@ -102,7 +102,10 @@ class BodyStateEstimator:
         com_r = (np.array(foot.com_m) * foot.mass_kg
                  + np.array(toe.joint_origin_m) * toe.inertial.mass_kg) / self.foot_mass_kg
         self._com_local = {"right": com_r, "left": com_r * np.array([1.0, -1.0, 1.0])}
-        self._imu_in_torso = np.eye(3)
+        toe_local = np.array(self.desc.foot.toe_joint_m, dtype=float)
+        self._points_local = {
+            side: np.column_stack([toe_local, self._fts_local[side], self._com_local[side]])
+            for side in SIDES}
         self.reset()
 
     def reset(self, q0_rad: np.ndarray | None = None) -> None:
@@ -123,44 +126,40 @@ class BodyStateEstimator:
 
     def update(self, snap: SensorSnapshot) -> BodyState:
         q = snap.joint_position_rad
-        finite = np.isfinite(q)
-        toe_measured = {s: float(q[TOE_JOINT[s].index]) for s in SIDES}
-        self._q[self.model.q_index] = np.where(finite, q, 0.0)
-        m, d = self.model.model, self._data
-        pin.framesForwardKinematics(m, d, self._q)
-        oMf = d.oMf
-        R_pt = oMf[self._frame["torso"]].rotation
-        R_wt = quat_to_matrix(snap.imu.orientation_wxyz)
-        R_wp = R_wt @ R_pt.T
-        local = {}
-        fz = {}
-        for side, w in (("right", snap.fts_right), ("left", snap.fts_left)):
-            sole = oMf[self._frame[f"{side}_sole"]]
-            foot = oMf[self._frame[f"{side}_foot"]]
-            R_pf = foot.rotation
-            R_wf = R_wp @ R_pf
-            local[side] = (sole.translation, R_wf, foot.translation + R_pf @ self._fts_local[side],
-                           foot.translation + R_pf @ self._com_local[side])
-            # Normal force of the foot in the world (foot-on-leg: + when standing).
-            fz[side] = float(R_wf[2] @ w.force_n)
+        toe_r, toe_l = float(q[Joint.RIGHT_TOE.index]), float(q[Joint.LEFT_TOE.index])
+        self._q[self.model.q_index] = np.where(np.isfinite(q), q, 0.0)
+        pin.framesForwardKinematics(self.model.model, self._data, self._q)
+        oMf = self._data.oMf
+        R_wp = quat_to_matrix(snap.imu.orientation_wxyz) @ oMf[self._frame["torso"]].rotation.T
+        fr, fl = oMf[self._frame["right_foot"]], oMf[self._frame["left_foot"]]
+        R_pr, R_pl = fr.rotation, fl.rotation
+        # columns: sole origin (toe joint), FTS origin, foot CoM -- in the pelvis frame
+        P_r = fr.translation[:, None] + R_pr @ self._points_local["right"]
+        P_l = fl.translation[:, None] + R_pl @ self._points_local["left"]
+        R_wr, R_wl = R_wp @ R_pr, R_wp @ R_pl
+        fz_r = float(R_wr[2] @ snap.fts_right.force_n)  # foot-on-leg normal force, world z
+        fz_l = float(R_wl[2] @ snap.fts_left.force_n)
+        total = fz_r + fz_l
         # Anchor foot with hysteresis; a new anchor's position comes from the old estimate.
-        other = "right" if self._anchor == "left" else "left"
-        total = fz["right"] + fz["left"]
-        if self._last is not None and total > 1.0 and fz[other] > self.anchor_ratio * total:
-            p = self._last.feet[other].sole_position_m.copy()
-            p[2] = 0.0
-            self._anchor, self._anchor_pos = other, p
-        p_wp = self._anchor_pos - R_wp @ local[self._anchor][0]
+        if self._last is not None and total > 1.0:
+            other, f_other = ("right", fz_r) if self._anchor == "left" else ("left", fz_l)
+            if f_other > self.anchor_ratio * total:
+                p = self._last.feet[other].sole_position_m.copy()
+                p[2] = 0.0
+                self._anchor, self._anchor_pos = other, p
+        P = np.hstack([P_r, P_l])
+        a_col = 0 if self._anchor == "right" else 3
+        p_wp = self._anchor_pos - R_wp @ P[:, a_col]
+        W = R_wp @ P + p_wp[:, None]
         feet = {}
-        for side in SIDES:
-            sole_p, R_wf, fts_p, com_p = local[side]
+        for side, R_wf, c, fz, toe in (("right", R_wr, 0, fz_r, toe_r),
+                                       ("left", R_wl, 3, fz_l, toe_l)):
             pitch = math.asin(max(-1.0, min(1.0, -float(R_wf[2, 0]))))
-            toe = toe_measured[side]
             if toe != toe:  # NaN: no toe sensor -> inferred (module docstring)
-                toe = -max(pitch, 0.0) if fz[side] > 0.1 * max(total, 1.0) else 0.0
-            feet[side] = FootState(p_wp + R_wp @ sole_p, R_wf, p_wp + R_wp @ fts_p,
-                                   p_wp + R_wp @ com_p, pitch, toe, fz[side])
-        state = BodyState(R_wp, p_wp, R_wt, feet, self._anchor)
+                toe = -max(pitch, 0.0) if fz > 0.1 * max(total, 1.0) else 0.0
+            feet[side] = FootState(W[:, c], R_wf, W[:, c + 1], W[:, c + 2], pitch, toe, fz)
+        state = BodyState(R_wp, p_wp, R_wp @ oMf[self._frame["torso"]].rotation, feet,
+                          self._anchor)
         self._last = state
         return state
 

@@ -78,7 +78,11 @@ class StrategyAConfig:
     def from_dict(cls, d: dict) -> StrategyAConfig:
         blend = d["dsp_blend"]
         if isinstance(blend, str) and blend not in ("zmp", "force"):
-            raise ConfigError("control.strategy_a.dsp_blend must be zmp, force or a number")
+            try:
+                blend = float(blend)
+            except ValueError:
+                raise ConfigError("control.strategy_a.dsp_blend must be zmp, force or a "
+                                  f"number, not {blend!r}") from None
         if not isinstance(blend, str) and not 0.0 <= float(blend) <= 1.0:
             raise ConfigError("control.strategy_a.dsp_blend must lie in [0, 1]")
         return cls(float(d["q_scale"]), float(d["r_scale"]), float(d["integral_weight"]),

@@ -123,8 +123,7 @@ class PotentiometerCircuit:
         self.off = np.zeros(N_MOTORS, dtype=bool)
 
     def cut(self, snap: SensorSnapshot) -> np.ndarray:
-        q = np.where(np.isfinite(snap.joint_absolute_rad), snap.joint_absolute_rad,
-                     0.5 * (self.lower + self.upper))
+        q = snap.joint_absolute_rad  # NaN (no potentiometer) compares False: never cut
         bad_joint = (q < self.lower) | (q > self.upper)
         self.off |= bad_joint[MOTOR_JOINT]
         return self.off
@@ -159,6 +158,7 @@ class Supervisor:
         self._last_command: CommandSet | None = None
         self._hold_position: np.ndarray | None = None
         self._dead = np.zeros(N_MOTORS, dtype=bool)
+        self._any_dead = False
         self.clamped_ticks = 0
         self.tick = 0
 
@@ -189,8 +189,7 @@ class Supervisor:
         q = snap.joint_position_rad[MOTOR_JOINT]
         watched = (last.mode == int(AmplifierMode.POSITION)) | \
             (last.mode == int(AmplifierMode.VELOCITY))
-        diff = last.position_rad - q
-        err_qc = np.abs(np.where(np.isfinite(diff), diff, 0.0)) * self.qc_per_joint_rad
+        err_qc = np.abs(last.position_rad - q) * self.qc_per_joint_rad  # NaN compares False
         bad = watched & (err_qc > self.config.following_error_qc)
         if not bad.any():
             return None
@@ -220,8 +219,9 @@ class Supervisor:
         stale = self._watchdog(snap)
         if stale is not None:
             self._raise(snap, TripReason.STALE_SENSOR_DATA, stale)
-        faults = np.asarray(snap.amplifier_fault, dtype=bool)
+        faults = snap.amplifier_fault
         if faults.any():
+            faults = np.asarray(faults, dtype=bool)
             ks = tuple(int(k) for k in np.flatnonzero(faults))
             self._raise(snap, TripReason.AMPLIFIER_FAULT,
                         "amplifier fault on " + ", ".join(MOTORS_BY_INDEX[k].name for k in ks)
@@ -232,7 +232,8 @@ class Supervisor:
             self._raise(snap, TripReason.FOLLOWING_ERROR, fe[0], fe[1])
             self._dead[list(fe[1])] = True
         cut = self.circuit.cut(snap)
-        if cut.any() and not (self.trip is not None
+        any_cut = bool(cut.any())
+        if any_cut and not (self.trip is not None
                               and self.trip.reason is TripReason.POTENTIOMETER):
             new = cut & ~self._dead
             if new.any():
@@ -245,6 +246,7 @@ class Supervisor:
                     f"{np.degrees(self.desc.joint(j).upper_rad):.1f}] deg" for j in joints)
                 self._raise(snap, TripReason.POTENTIOMETER, detail, ks)
         self._dead |= cut
+        self._any_dead = bool(self._dead.any())
         finite = bool(np.isfinite(position_rad.sum() + velocity_rad_s.sum() + current_a.sum()))
         if not finite and self.trip is None:
             bad = [MOTORS_BY_INDEX[k].name for k in range(N_MOTORS)
@@ -261,12 +263,13 @@ class Supervisor:
 
     def _limited(self, mode, position_rad, velocity_rad_s, current_a) -> CommandSet:
         """Layer 1 (and the current limit); hardware-cut motors off."""
-        pos = np.clip(position_rad, self.lower_motor, self.upper_motor)
-        if np.any(pos != position_rad):
+        pos = np.minimum(np.maximum(position_rad, self.lower_motor), self.upper_motor)
+        if not np.array_equal(pos, position_rad):
             self.clamped_ticks += 1
-        cur = np.clip(current_a, -self.current_limit_a, self.current_limit_a)
+        cur = np.minimum(np.maximum(current_a, -self.current_limit_a), self.current_limit_a)
         m = np.array(mode, dtype=int)
-        m[self._dead] = int(AmplifierMode.DISABLED)
+        if self._any_dead:
+            m[self._dead] = int(AmplifierMode.DISABLED)
         return CommandSet(m, pos, np.array(velocity_rad_s, dtype=float), cur)
 
     def _safe_command(self) -> CommandSet:

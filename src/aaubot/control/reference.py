@@ -188,4 +188,25 @@ def step_test(joint: int, step_rad: float, seconds: float = 10.0, t_step_s: floa
                       tr.phase_index, tr.name, tr.notes)
 
 
-__all__ = ["PHASES", "ReferenceSample", "Trajectory", "standing", "step_test", "weight_shift"]
+def sway_step(step_rad: float, seconds: float = 10.0, t_step_s: float = 2.0,
+              period_s: float = 0.004) -> Trajectory:
+    """The ankle-roll step made possible with both feet on the floor: at ``t_step_s`` both
+    legs lean sideways as a parallelogram -- theta_2 = +step (the seed's ankle-roll step,
+    Fig. 7.7a / B.4a), theta_5 = -step, theta_10 = +step, theta_13 = -step -- so that both
+    soles stay flat where they are (forward kinematics, checked in the tests)."""
+    from aaubot.robot.joints import Joint
+
+    n = int(round(seconds / period_s)) + 1
+    q = np.zeros((n, N_JOINTS))
+    k = int(round(t_step_s / period_s))
+    for j, sign in ((Joint.RIGHT_ANKLE_ROLL, 1), (Joint.RIGHT_HIP_ROLL, -1),
+                    (Joint.LEFT_HIP_ROLL, 1), (Joint.LEFT_ANKLE_ROLL, -1)):
+        q[k:, j.index] = sign * step_rad
+    tr = Trajectory.from_arrays(period_s, q, phases=[SupportPhase.DSP_L] * n,
+                                name=f"sway {np.degrees(step_rad):g} deg", frame="robot")
+    return Trajectory(period_s, tr.q_rad, np.zeros_like(tr.q_rad), tr.zmp_m, tr.gcom_m,
+                      tr.phase_index, tr.name, tr.notes)
+
+
+__all__ = ["PHASES", "ReferenceSample", "Trajectory", "standing", "step_test", "sway_step",
+           "weight_shift"]

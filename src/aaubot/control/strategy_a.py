@@ -22,6 +22,9 @@ Per support side (SSP-R, SSP-L) one discrete LQG on the 38-state model of eq. 5.
   entries dropped: 17 actuated inputs here), times ``q_scale`` / ``r_scale``; the SSP-L
   controller uses the mirror image (joint i of SSP-R <-> its mirror in SSP-L), as the seed
   says the two are "done analogously".
+* **Reference prefilter**: a first-order low-pass (``reference_filter_s``) shapes steps of
+  the reference; an ankle step taken at once asks for more torque than a foot can take
+  without rolling on its edge (m g x half the sole width ~ 18 N m), K10.
 * **DSP blend** (eq. 5.31-5.33): ``u = rho u_L + (1 - rho) u_R`` with ``rho`` from the
   estimated ZMP's distances to the feet (``dsp_blend = "zmp"``), the FTS load share
   (``"force"``) or a constant (the seed's 0.5).  Both filters run every tick on the
@@ -73,6 +76,7 @@ class StrategyAConfig:
     dsp_blend: str = "zmp"  # "zmp" | "force" | a number in [0, 1]
     flat_foot_stiffness_nm_per_rad: float = 2e4
     max_integral_rad_s: float = 0.5
+    reference_filter_s: float = 0.0
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -88,7 +92,8 @@ class StrategyAConfig:
         return cls(float(d["q_scale"]), float(d["r_scale"]), float(d["integral_weight"]),
                    float(d["kalman_q"]), float(d["kalman_r"]),
                    blend if isinstance(blend, str) else float(blend),
-                   float(d["flat_foot_stiffness_nm_per_rad"]), float(d["max_integral_rad_s"]))
+                   float(d["flat_foot_stiffness_nm_per_rad"]), float(d["max_integral_rad_s"]),
+                   float(d["reference_filter_s"]))
 
 
 class SupportLQG:
@@ -190,6 +195,7 @@ class StrategyA:
         for s in self.sides.values():
             s.reset()
         self.u = self.sides["left"].u0.copy() * 0.5 + self.sides["right"].u0.copy() * 0.5
+        self._r = None  # the prefiltered reference of the 17 actuated joints
         self.rho = 0.5
         self.diag = self._Diag(phase=self.phase_observer.phase)
 
@@ -219,6 +225,11 @@ class StrategyA:
         if not phase.is_double_support:  # single support: that side's controller only
             rho = 1.0 if phase.side == "left" else 0.0
         r_act = ref.q_rad[ACT]
+        if self._r is None:
+            self._r = r_act.copy()
+        tau_f = self.cfg.reference_filter_s
+        self._r += (self.period_s / (tau_f + self.period_s)) * (r_act - self._r)
+        r_act = self._r
         u_l = self.sides["left"].update(theta, r_act, self.u)
         u_r = self.sides["right"].update(theta, r_act, self.u)
         u = np.clip(rho * u_l + (1.0 - rho) * u_r, -self._tau_max, self._tau_max)

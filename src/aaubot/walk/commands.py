@@ -67,7 +67,10 @@ def register(groups: dict) -> None:
                     "with the Fig. 8.2/8.3 plots, walk.mcap and walk.mp4 when --out is given). "
                     "Exit code 1 when the robot falls.")
     p.add_argument("--gait", default="static",
-                   help="static, dynamic, or any gait preset name / TOML path (default static)")
+                   help="static, dynamic, or any gait preset name / TOML path (default "
+                        "static); tests: stand, step-<joint>-<deg> (a step on one joint at 2 s), "
+                        "sway-<deg> (both legs lean sideways, the ankle-roll step with both feet "
+                        "down); run length --seconds (default 10 s)")
     p.add_argument("--steps", type=_steps, default=4, help="full steps between start and stop "
                    "(default 4)")
     p.add_argument("--strategy", choices=["B", "A"], default="B", help="control strategy")

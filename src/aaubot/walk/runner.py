@@ -126,12 +126,19 @@ class WalkResult:
 
 
 def test_reference(gait: str, period: float, seconds: float) -> Trajectory | None:
-    """The standing tests as references: ``stand`` (zero pose) and ``step-<joint>-<deg>``
-    (a step on one joint at 2 s, seed Fig. 7.7 / B.4); None for a gait name."""
-    from aaubot.control.reference import standing, step_test
+    """The standing tests as references: ``stand`` (zero pose), ``step-<joint>-<deg>`` (a
+    step on one joint at 2 s, seed Fig. 7.7 / B.4) and ``sway-<deg>`` (the ankle-roll step
+    with both legs leaning as a parallelogram); None for a gait name."""
+    from aaubot.control.reference import standing, step_test, sway_step
 
     if gait == "stand":
         return standing(seconds, period_s=period)
+    if gait.startswith("sway-"):
+        try:
+            deg = float(gait.split("-", 1)[1])
+        except ValueError:
+            raise ConfigError(f"--gait {gait!r}: expected sway-<degrees>, e.g. sway-5") from None
+        return sway_step(np.radians(deg), seconds, period_s=period)
     if gait.startswith("step-"):
         try:
             _, joint, deg = gait.split("-", 2)

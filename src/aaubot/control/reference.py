@@ -109,6 +109,8 @@ class Trajectory:
         difference of ``q``."""
         q = np.asarray(q_rad, dtype=float)
         n = len(q)
+        if q.ndim != 2 or q.shape[1] != N_JOINTS or n < 1:
+            raise ConfigError(f"trajectory {name}: q must be (N, {N_JOINTS}), got {q.shape}")
         bk = BatchKinematics(desc or default_description())
         com0 = bk.on_support(q[:1], "left").com_m[0, :2]
         if gcom_m is None:

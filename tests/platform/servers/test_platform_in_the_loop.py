@@ -68,10 +68,19 @@ def runs():
             time.sleep(0.005)
         emulation = handle.segment.read("emulation").copy()
         status = handle.status()
+        # the controller's close() disables the amplifiers without a fault (M9)
+        io.close()
+        deadline = time.monotonic() + 5.0
+        while handle.segment.read("emulation")["drive_enabled"].any() and \
+                time.monotonic() < deadline:
+            time.sleep(0.01)
+        after_close = {"emulation": handle.segment.read("emulation").copy(),
+                       "cycle": handle.segment.read("cycle").copy(),
+                       "status": handle.status()}
     finally:
         io.close()
         report = handle.close()
-    return ref, ref_final, plat, emulation, status, report, amps
+    return ref, ref_final, plat, emulation, status, report, amps, after_close
 
 
 def test_timing_matches(runs):
@@ -117,58 +126,89 @@ def test_potentiometer_within_one_adc_step(runs):
     assert np.nanmax(np.abs(a_plat - a_ref)) <= tol
 
 
-def _best_lag(values_plat: np.ndarray, values_ref: np.ndarray, max_lag: int):
-    """Per cycle k, the lag L in 0..max_lag for which the platform's value at k is closest
-    to the in-process value at k - L, and that distance (max-abs over the vector)."""
-    lags, dist = [], []
-    for k in range(len(values_plat)):
-        cands = [(np.max(np.abs(values_plat[k] - values_ref[k - lag])), lag)
-                 for lag in range(0, min(max_lag, k) + 1)]
-        d, lag = min(cands)
-        lags.append(lag)
-        dist.append(d)
-    return np.array(lags), np.array(dist)
-
-
-def test_serial_path_carries_snapshot_values(runs):
-    """The FTS and IMU paths are asynchronous (own wall-clock threads, M5): every reading
-    must be one of the virtual robot's readings of an earlier cycle, to quantisation."""
-    ref, _, plat, *_ = runs
+def test_fts_path_is_lockstep(runs):
+    """The FTS emulators write the frames of each period on the model clock and the SYNC
+    waits until the RS485 server has published them (M5): at cycle k every amplifier's
+    newest frame carries cycle k's in-process bridge counts, and each foot's wrench is the
+    in-process wrench to the amplifiers' 16-bit quantisation."""
     from aaubot.platform.calibration import ThreeBeamSensor
     from aaubot.platform.serial.fts_layout import AMPLIFIERS, Foot, channel_indices
+    from aaubot.platform.serial.lorenz_emulator import LOCKSTEP_PREROLL_FRAMES
 
-    amps = runs[-1]
-    first = 25  # the serial drivers' first frames may predate the first cycles
-    # the pty path lags by wall time, not by cycles, and is not lockstep (M5): a reading
-    # may be any earlier cycle's; what must hold is that it *is* one cycle's, to the count
+    ref, _, plat, emulation, *_ = runs
+    amps = runs[6]
+    assert int(emulation["serial_late"]) == 0  # every cycle's frames were in time
     calibration = ThreeBeamSensor().calibration()  # what emulation and server both use
     counts_ref = {side: calibration.counts_from_wrench(
         np.array([getattr(s, f"fts_{side}").as_array() for s in ref])) for side in
         ("right", "left")}
-    for k in range(first, CYCLES):
+    for k in range(CYCLES):
         for j, spec in enumerate(AMPLIFIERS):
             side = "right" if spec.foot is Foot.RIGHT else "left"
             ia, ib = channel_indices(spec.beam)
             got = np.array([amps[k]["amplifier"][j]["shear_counts"],
                             amps[k]["amplifier"][j]["bending_counts"]], dtype=float)
-            want = counts_ref[side][:k + 1][:, [ia, ib]]
-            # each amplifier frame is one snapshot's bridge signals rounded to 16-bit
-            # counts: within 0.5 count (+ float slack) of one of the recent cycles
-            err = np.min(np.max(np.abs(want - got), axis=1))
-            assert err <= 0.5 + 1e-6, (spec.sw_id, k, err)
-    # the feet together carry the robot's weight as in process (mean of the last 40
-    # cycles; 2 %: frames of mixed ages within a foot, seed 4.7.1's accepted jitter)
-    fz_ref = np.mean([s.fts_right.force_n[2] + s.fts_left.force_n[2] for s in ref[-40:]])
-    fz_plat = np.mean([s.fts_right.force_n[2] + s.fts_left.force_n[2] for s in plat[-40:]])
-    assert fz_plat == pytest.approx(fz_ref, rel=0.02)
-    q_ref = np.array([s.imu.orientation_wxyz for s in ref])
-    q_plat = np.array([s.imu.orientation_wxyz for s in plat])
-    _, dist = _best_lag(q_plat, q_ref, CYCLES)
-    assert np.max(dist[first:]) < 1e-6  # float32 on the wire (Xsens MTData2)
+            want = counts_ref[side][k, [ia, ib]]
+            # the frame is cycle k's bridge signals rounded to 16-bit counts: within 0.5
+            # count (+ float slack of the mV/V round trip); any other cycle's differs by
+            # far more while the robot settles
+            assert np.max(np.abs(got - want)) <= 0.5 + 1e-6, (spec.sw_id, k, got, want)
+            # 1250 S/s and 4 ms: 5 frames per period after the pre-roll at t = 0;
+            # counter = frames - 1 (mod 256)
+            frames = LOCKSTEP_PREROLL_FRAMES + 5 * k
+            assert int(amps[k]["amplifier"][j]["counter"]) == (frames - 1) & 0xFF
+    # wrench = C counts + c0 (eq. 3.4): the rounding of each count (<= 0.5) reaches
+    # component i as at most 0.5 * sum_j |C_ij|
+    bound = 0.5 * np.abs(calibration.matrix).sum(axis=1) + 1e-6
+    for side in ("right", "left"):
+        w_ref = np.array([getattr(s, f"fts_{side}").as_array() for s in ref])
+        w_plat = np.array([getattr(s, f"fts_{side}").as_array() for s in plat])
+        err = np.abs(w_plat - w_ref)
+        assert np.all(err <= bound), (side, err.max(axis=0), bound)
+        # and not trivially: the quantisation is visible but small against the load
+        assert 0 < err[:, 2].max() < 1e-3 * np.abs(w_ref[:, 2]).max()
+    assert all(s.valid["fts"] for s in plat)
+
+
+def _imu_source_cycle(k: int) -> int:
+    """0-based in-process cycle whose reading the platform IMU shows at 0-based cycle k:
+    the newest 200 Hz packet at t_k = 4k ms is n = floor(4k / 5), sampled at 5n ms, and
+    carries the newest 250 Hz reading at or before that time, cycle floor(5n / 4)."""
+    n = (4 * k) // 5
+    return (5 * n) // 4
+
+
+def test_imu_path_is_lockstep(runs):
+    """The IMU emulator writes its 200 Hz packets by model time (0.8 per 4 ms period):
+    the platform's IMU at cycle k is the in-process reading of the cycle that packet was
+    sampled in, to float32 (Xsens MTData2)."""
+    ref, _, plat, *_ = runs
+    lags = set()
+    for k in range(CYCLES):
+        j = _imu_source_cycle(k)
+        lags.add(k - j)
+        for field in ("orientation_wxyz", "rate_of_turn_rad_s", "acceleration_m_s2"):
+            got = getattr(plat[k].imu, field)
+            want = getattr(ref[j].imu, field)
+            # float32 on the wire: half an ulp of each value (2^-24 relative) + 1e-12
+            np.testing.assert_allclose(got, want, rtol=2.0 ** -23, atol=1e-12,
+                                       err_msg=f"{field} at cycle {k}")
+    assert lags == {0, 1}  # a 200 Hz packet is < 5 ms old: the reading of this or the last cycle
+    assert all(s.valid["imu"] for s in plat)
+
+
+def test_close_disables_without_fault(runs):
+    """ShmRobotIO.close() commands every amplifier DISABLED: the driver's non-terminal
+    disable_all, not the safe state (M9)."""
+    after = runs[7]
+    assert not after["emulation"]["drive_enabled"].any()
+    assert after["emulation"]["node_present"].all()
+    assert not bool(after["cycle"]["safe_state"])
+    assert after["status"]["servers"]["can"]["state"] == "running"
 
 
 def test_shutdown_leaves_amplifiers_disabled(runs):
-    *_, status, report, _ = runs
+    status, report = runs[4], runs[5]
     assert status["servers"]["can"]["state"] == "running"
     assert {d["health"] for d in status["devices"]["epos"]} == {"ok"}
     assert report["amplifiers_enabled_at_exit"] == []

@@ -179,6 +179,7 @@ class EposDriver:
         self.on_fault = on_fault
         self.faults: list[DriverFault] = []
         self.safe = False
+        self.disabled = False  # disable_all(): power stages off, no fault, still cycling
         self.unknown_cob_ids: dict[int, int] = {}
         self.records: list[CycleRecord] = []
         self.cycle_index = 0
@@ -545,9 +546,39 @@ class EposDriver:
                 m.node_id, time_s=self.clock()))
         return record
 
+    def disable_all(self) -> None:
+        """Switch every amplifier's power stage off without a fault (control word "disable
+        voltage", Table J.4): the driver keeps cycling (SYNC, TxPDOs, watchdog) and sends
+        that control word instead of commands until :meth:`enable_all`.  A controller's
+        orderly stop; :meth:`enter_safe_state` is the terminal version for faults."""
+        self._check_not_safe()
+        with self._lock:
+            self.disabled = True
+            self._have_command = False
+        for link in self.links.values():
+            self._send_controlword(link, int(Controlword.DISABLE_VOLTAGE))
+
+    def enable_all(self) -> None:
+        """After :meth:`disable_all`: control word "shutdown" now, "enable operation" with
+        the next :meth:`send_commands` (device state machine, firmware spec 8.1); until a
+        new set-point arrives the amplifiers hold the measured positions."""
+        self._check_not_safe()
+        if not self.disabled:
+            return
+        with self._lock:
+            self.disabled = False
+            self._have_command = False
+        for link in self.links.values():
+            self._send_controlword(link, int(Controlword.SHUTDOWN))
+
     def send_commands(self) -> None:
-        """Send this cycle's command RxPDOs (J.1-J.3) and control word(s) (J.4)."""
+        """Send this cycle's command RxPDOs (J.1-J.3) and control word(s) (J.4); while
+        disabled (:meth:`disable_all`) only the "disable voltage" control word."""
         if self.safe:
+            return
+        if self.disabled:
+            for link in self.links.values():
+                self._send_controlword(link, int(Controlword.DISABLE_VOLTAGE))
             return
         plan = self.plan
         with self._lock:

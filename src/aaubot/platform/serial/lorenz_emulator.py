@@ -11,6 +11,17 @@ bytes over in such batches; 2 ms by default), each frame timed on the sample clo
 ``t_k = k / rate``.  When the reader does not take the bytes, up to
 ``tx_backlog_limit_bytes`` wait; beyond that the oldest bytes are lost, as in an
 overrun host buffer, and the driver sees counter gaps.
+
+Lockstep (``clock=`` given, the platform emulation): the emulator does not stream on the
+wall clock.  ``clock()`` is the model time; the SOSM start fixes the stream origin
+``t0 = clock()``, frame k has the sample time ``t0 + k / rate``, and
+:meth:`LorenzAmplifierEmulator.emit_until` writes exactly the frames whose sample time
+is <= t (1250 S/s: 5 frames per 4 ms control period), each from ``source(sample time)``.
+So a run is the same frame for frame whatever the machine's load.  The stream origin lies
+:data:`LOCKSTEP_PREROLL_FRAMES` - 1 sample periods before the SOSM start (the amplifier
+streamed during the rest of the start-up): the first ``emit_until`` at the start time
+hands the host enough frames to find the SOSM counter (three counting counters, or
+the parser's 12-frame ambiguity window) instead of one frame it cannot place.
 """
 
 from __future__ import annotations
@@ -18,6 +29,7 @@ from __future__ import annotations
 import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +52,11 @@ from aaubot.platform.serial.lorenz import (
 from aaubot.platform.serial.pty import PseudoTerminal
 from aaubot.platform.serial.sources import BridgeSource, constant_bridge_source, mv_per_v_to_counts
 
-__all__ = ["LorenzAmplifierEmulator", "EmulatorStats", "CONFIG_BLOCK_BYTES"]
+__all__ = ["LorenzAmplifierEmulator", "EmulatorStats", "CONFIG_BLOCK_BYTES",
+           "LOCKSTEP_PREROLL_FRAMES"]
+
+LOCKSTEP_PREROLL_FRAMES = LorenzStreamParser.AMBIGUITY_WINDOW_BYTES // 5
+"""Lockstep: frames due at the SOSM start (12: the host parser's longest sync search)."""
 
 CONFIG_BLOCK_BYTES = 32
 """Size of one configuration block (open implementation reads 33 parameters: the block
@@ -58,11 +74,18 @@ class EmulatorStats:
 
 class LorenzAmplifierEmulator:
     """One amplifier.  ``start()`` opens the pty (``port_path``), ``close()`` unplugs it,
-    ``freeze()`` makes the device silent with the port still present."""
+    ``freeze()`` makes the device silent with the port still present.
+
+    ``clock``: None = free-running (frames on the wall clock, the throughput test);
+    a model clock = lockstep: frames only through :meth:`emit_until`."""
+
+    #: slack when comparing sample times with the model time (float sums of periods)
+    TIME_EPS_S = 1e-9
 
     def __init__(self, sw_id: int, hw_id: int = 0, source: BridgeSource | None = None, *,
                  noise_counts_rms: float = 2.0, seed: int = 0, write_period_s: float = 0.002,
-                 boot_time_s: float = 0.005, tx_backlog_limit_bytes: int = 4096):
+                 boot_time_s: float = 0.005, tx_backlog_limit_bytes: int = 4096,
+                 clock: Callable[[], float] | None = None):
         if not 0 < sw_id < 256:
             raise ValueError(f"SW ID {sw_id} is not in 1..255")
         self.sw_id = sw_id
@@ -90,6 +113,8 @@ class LorenzAmplifierEmulator:
         self._frames_left = 0
         self._t0 = 0.0
         self._k = 0
+        self.clock = clock
+        self._lock = threading.RLock()  # lockstep: emit_until runs in the caller's thread
 
     # -- lifecycle ----------------------------------------------------------------------
     @property
@@ -101,6 +126,33 @@ class LorenzAmplifierEmulator:
     @property
     def streaming(self) -> bool:
         return self._streaming
+
+    @property
+    def present(self) -> bool:
+        """The port is there (started and not unplugged)."""
+        return self._pty is not None and not self._pty.closed
+
+    @property
+    def closed(self) -> bool:
+        return not self.present
+
+    @property
+    def frames_emitted(self) -> int:
+        """Frames of the current stream so far (its SOSM counter is this - 1, mod 256)."""
+        return self._k
+
+    def emit_until(self, t_s: float) -> int:
+        """Lockstep: write every frame with sample time <= ``t_s`` (model time) that is not
+        out yet; returns how many.  Nothing while not streaming, frozen or unplugged."""
+        if self.clock is None:
+            raise RuntimeError("emit_until needs a model clock (clock=...)")
+        with self._lock:
+            if not self._streaming or self._frozen.is_set() or not self.present:
+                return 0
+            before = self._k
+            self._stream_due(t_s)
+            self._flush_tx()
+            return self._k - before
 
     def start(self) -> LorenzAmplifierEmulator:
         self._pty = PseudoTerminal.open()
@@ -174,7 +226,7 @@ class LorenzAmplifierEmulator:
             self._streaming = False
             self._hello_due = time.monotonic() + self.boot_time_s
         elif cmd == LorenzCommand.READ_RAW:
-            a, b = self._sample(time.monotonic())
+            a, b = self._sample(self._now())
             raw = struct.pack(">hh", a, b)
             self._send(LorenzCommand.READ_RAW, raw + raw + b"\0", to)
         elif cmd == LorenzCommand.READ_CONFIG:
@@ -200,18 +252,27 @@ class LorenzAmplifierEmulator:
             self._rate = int(rate)
             self._channels = channels
             self._frames_left = count
-            self._t0 = time.monotonic()
+            self._t0 = self._now()
+            if self.clock is not None:
+                self._t0 -= (LOCKSTEP_PREROLL_FRAMES - 1) / self._rate
             self._k = 0
             self._streaming = True
             self._stx_run = 0
         else:
             self._send(LorenzCommand.NACK, bytes([LorenzError.BAD_COMMAND]), to)
 
+    def _now(self) -> float:
+        return time.monotonic() if self.clock is None else self.clock()
+
     def _stream_due(self, now: float) -> None:
-        due = int((now - self._t0) * self._rate) + 1
+        lockstep = self.clock is not None
+        eps = self.TIME_EPS_S if lockstep else 0.0
+        due = int((now - self._t0 + eps) * self._rate) + 1
         frames = []
         while self._k < due and self._streaming:
-            a, b = self._sample(self._k / self._rate)
+            # free-running: time since the stream start; lockstep: model time
+            t = self._t0 + self._k / self._rate if lockstep else self._k / self._rate
+            a, b = self._sample(t)
             frames.append(encode_sosm_frame(a, b, self._k & 0xFF))
             self._k += 1
             self.stats.frames_sent += 1
@@ -242,13 +303,14 @@ class LorenzAmplifierEmulator:
             if self._hello_due is not None:
                 wait = min(wait, max(0.0, self._hello_due - time.monotonic()))
             data = pty.read(wait)
-            if data:
-                self._handle(data)
-            now = time.monotonic()
-            if self._hello_due is not None and now >= self._hello_due:
-                self._hello_due = None
-                self._parser = LorenzStreamParser(sosm=False, max_backlog_bytes=None)
-                self._send(LorenzCommand.HELLO, bytes([self.sw_id]))
-            if self._streaming:
-                self._stream_due(now)
-            self._flush_tx()
+            with self._lock:
+                if data:
+                    self._handle(data)
+                now = time.monotonic()
+                if self._hello_due is not None and now >= self._hello_due:
+                    self._hello_due = None
+                    self._parser = LorenzStreamParser(sosm=False, max_backlog_bytes=None)
+                    self._send(LorenzCommand.HELLO, bytes([self.sw_id]))
+                if self._streaming and self.clock is None:
+                    self._stream_due(now)
+                self._flush_tx()

@@ -6,12 +6,19 @@ replies ERROR to anything else, and in measurement streams MTData2 at the config
 rate (200 Hz by default, seed 3.8) from an :data:`~aaubot.platform.serial.sources.ImuSource`.
 Each item is sent at its own configured rate (an item at rate r goes in every
 (packet rate / r)-th packet); counter and sample-time-fine go with every packet.
+
+Lockstep (``clock=`` given, the platform emulation): no wall-clock streaming; packet n of
+a measurement started at model time ``t0`` has the sample time ``t0 + n / rate`` and is
+written by :meth:`XsensEmulator.emit_until` once the model time reaches it (200 Hz with a
+4 ms control period: 0.8 packets per period, by simulated time), from
+``source(sample time)``.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 from aaubot.errors import ProtocolError
 from aaubot.platform.serial.pty import PseudoTerminal
@@ -43,9 +50,18 @@ _SUPPORTED_IDS = {DataId.PACKET_COUNTER, DataId.SAMPLE_TIME_FINE, DataId.QUATERN
 
 class XsensEmulator:
     """One MTi.  ``start()`` opens the pty (``port_path``); ``close()`` unplugs it;
-    ``freeze()`` silences it with the port still present."""
+    ``freeze()`` silences it with the port still present.
 
-    def __init__(self, source: ImuSource | None = None, *, write_period_s: float = 0.005):
+    ``clock``: None = free-running on the wall clock; a model clock = lockstep, packets
+    only through :meth:`emit_until`."""
+
+    #: slack when comparing sample times with the model time (float sums of periods)
+    TIME_EPS_S = 1e-9
+
+    def __init__(self, source: ImuSource | None = None, *, write_period_s: float = 0.005,
+                 clock: Callable[[], float] | None = None):
+        self.clock = clock
+        self._lock = threading.RLock()
         self.source = source or synthetic_imu_source()
         self.write_period_s = write_period_s
         self.config: tuple[OutputSetting, ...] = default_output_configuration()
@@ -58,9 +74,55 @@ class XsensEmulator:
         self._frozen = threading.Event()
         self._parser = XbusParser()
         self._tx = bytearray()
-        self._power_on = time.monotonic()
+        self._power_on = self._now()
         self._t0 = self._power_on
         self._n = 0
+
+    def _now(self) -> float:
+        return time.monotonic() if self.clock is None else self.clock()
+
+    @property
+    def present(self) -> bool:
+        """The port is there (started and not unplugged)."""
+        return self._pty is not None and not self._pty.closed
+
+    @property
+    def closed(self) -> bool:
+        return not self.present
+
+    @property
+    def packets_emitted(self) -> int:
+        """Packets of the current measurement so far (counter of the last: this - 1)."""
+        return self._n
+
+    def emit_until(self, t_s: float) -> int:
+        """Lockstep: write every packet with sample time <= ``t_s`` (model time) not out
+        yet; returns how many.  Nothing outside measurement, frozen or unplugged."""
+        if self.clock is None:
+            raise RuntimeError("emit_until needs a model clock (clock=...)")
+        with self._lock:
+            if not self.measuring or self._frozen.is_set() or not self.present:
+                return 0
+            before = self._n
+            self._emit_due(t_s)
+            self._write_tx()
+            return self._n - before
+
+    def _emit_due(self, now: float) -> None:
+        eps = self.TIME_EPS_S if self.clock is not None else 0.0
+        due = int((now - self._t0 + eps) * self.packet_rate_hz) + 1
+        while self._n < due:
+            self._tx += self._packet(self._n)
+            self._n += 1
+            self.packets_sent += 1
+
+    def _write_tx(self) -> None:
+        pty = self._pty
+        if self._tx and pty is not None:
+            written = pty.write(bytes(self._tx))
+            del self._tx[:written]
+            if len(self._tx) > 65536:   # nobody reads: an overrun host buffer
+                del self._tx[:-65536]
 
     @property
     def port_path(self) -> str:
@@ -70,7 +132,7 @@ class XsensEmulator:
 
     def start(self) -> XsensEmulator:
         self._pty = PseudoTerminal.open()
-        self._power_on = self._t0 = time.monotonic()
+        self._power_on = self._t0 = self._now()
         self._thread = threading.Thread(target=self._run, name="xsens-emu", daemon=True)
         self._thread.start()
         return self
@@ -105,7 +167,7 @@ class XsensEmulator:
 
     def _start_measuring(self) -> None:
         self.measuring = True
-        self._t0 = time.monotonic()
+        self._t0 = self._now()
         self._n = 0
 
     def _answer(self, mid: int, data: bytes) -> None:
@@ -120,7 +182,7 @@ class XsensEmulator:
         elif mid == XsensMid.RESET:
             self._reply(XsensMid.RESET_ACK)
             self.config = default_output_configuration()
-            self._power_on = time.monotonic()
+            self._power_on = self._now()
             self._start_measuring()
         elif mid == XsensMid.SET_OUTPUT_CONFIGURATION:
             if self.measuring:
@@ -149,7 +211,8 @@ class XsensEmulator:
     def _packet(self, n: int) -> bytes:
         rate = self.packet_rate_hz
         t = n / rate
-        imu = self.source(t)
+        # free-running: time since the measurement start; lockstep: model time
+        imu = self.source(self._t0 + t if self.clock is not None else t)
         fields: dict = {}
         for s in self.config:
             if s.rate_hz != EVERY_PACKET and n % (rate // s.rate_hz):
@@ -175,19 +238,12 @@ class XsensEmulator:
                 self._stop.wait(0.01)
                 continue
             data = pty.read(self.write_period_s)
-            if data:
-                for event in self._parser.feed(data):
-                    if isinstance(event, ReceivedMessage):
-                        self.messages_received += 1
-                        self._answer(event.message.mid, event.message.data)
-            if self.measuring:
-                due = int((time.monotonic() - self._t0) * self.packet_rate_hz) + 1
-                while self._n < due:
-                    self._tx += self._packet(self._n)
-                    self._n += 1
-                    self.packets_sent += 1
-            if self._tx:
-                written = pty.write(bytes(self._tx))
-                del self._tx[:written]
-                if len(self._tx) > 65536:   # nobody reads: an overrun host buffer
-                    del self._tx[:-65536]
+            with self._lock:
+                if data:
+                    for event in self._parser.feed(data):
+                        if isinstance(event, ReceivedMessage):
+                            self.messages_received += 1
+                            self._answer(event.message.mid, event.message.data)
+                if self.measuring and self.clock is None:
+                    self._emit_due(time.monotonic())
+                self._write_tx()

@@ -83,7 +83,10 @@ def plan_from_flags(flags: np.void) -> PdoPlan:
 
 @dataclass(frozen=True)
 class CanServerConfig:
-    lockstep_read_window_s: float = 0.25  # lockstep: how long a cycle waits for TxPDOs
+    # lockstep: how long a cycle waits for TxPDOs; the emulation answers a SYNC only once
+    # the serial servers published its frames (emulation.SERIAL_WAIT_S = 1 s at most)
+    lockstep_read_window_s: float = 2.0
+    emulated_read_window_s: float = 0.25  # emulation without lockstep (`platform up`)
     lockstep_command_timeout_s: float = 5.0  # lockstep: controller silent -> safe state
     watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> FAILED
     command_margin_s: float = 0.0003  # real time: command deadline before the reserve
@@ -104,8 +107,9 @@ class CanServer:
         self.wide_window = self.lockstep or bool(flags["emulate"])
         self.plan = plan_from_flags(flags)
         self.period_s = segment.period_s
-        rate = 1.0 / (self.config.lockstep_read_window_s if self.wide_window
-                      else self.period_s)
+        self.read_window_s = self.config.lockstep_read_window_s if self.lockstep else \
+            self.config.emulated_read_window_s
+        rate = 1.0 / (self.read_window_s if self.wide_window else self.period_s)
         self.driver = EposDriver(buses, DriverConfig(plan=self.plan, rate_hz=rate,
                                                      watchdog_cycles=self.config.watchdog_cycles),
                                  on_fault=self._on_fault)
@@ -221,12 +225,17 @@ class CanServer:
         c = cmd.command
         modes = np.asarray(c.mode).astype(int)
         if np.all(modes == int(AmplifierMode.DISABLED)):
-            self.driver.enter_safe_state(DriverFault(
-                FaultReason.ENABLE_FAILED, "amplifiers disabled on the controller's command"))
+            if not self.driver.disabled:  # an orderly stop, not a fault
+                self.driver.disable_all()
+                self._status("amplifiers disabled on the controller's command")
+            self.actuator["applied_number"] = cmd.number
+            self.actuator["applied_cycle"] = self.cycle
             return
         if not np.all(modes == int(self.plan.mode)):
             self.actuator["rejected"] += 1
             return
+        if self.driver.disabled:
+            self.driver.enable_all()
         self._last_command = cmd
         if self.plan.mode is AmplifierMode.CURRENT:
             self.driver.set_motor_currents(c.current_a)
@@ -246,7 +255,7 @@ class CanServer:
         t_start = time.monotonic()
         d.begin_cycle()
         self.cycle += 1
-        window = self.config.lockstep_read_window_s if self.wide_window else \
+        window = self.read_window_s if self.wide_window else \
             max(0.0, d.read_deadline - d.clock())
         d.wait_samples(window)
         record = d.end_cycle()
@@ -291,6 +300,14 @@ class CanServer:
                 self._stop.wait(0.01)
         last_status = 0.0
         while not self._stop.is_set():
+            head, pid, _ = self.ring.head()
+            if self.lockstep and pid == 0 and head == self.ring.tail and self.cycle > 0:
+                # the controller detached (its close() disabled the amplifiers): the
+                # virtual robot waits, as before the first attach, for the next one
+                self._status("controller detached (lockstep): waiting"
+                             + (", amplifiers disabled" if self.driver.disabled else ""))
+                self._stop.wait(0.01)
+                continue
             if self.driver.safe:
                 self._status(f"SAFE STATE: {self.fault}")
                 self._stop.wait(0.05)

@@ -25,8 +25,14 @@ virtual robot does not run on a clock; it advances one control period per SYNC c
   (:mod:`aaubot.sim.amplifier`).  In the profile modes the emulator's own profile
   generator output is passed on as a POSITION / VELOCITY set-point held over the period
   (an approximation: the POSITION, VELOCITY and CURRENT modes are exact).
-* The Lorenz and Xsens emulators stream on their own wall-clock threads from the newest
-  virtual-robot snapshot: the serial path is *not* lockstep (M5).
+* The Lorenz and Xsens emulators run on the model clock (M5): when the virtual robot has
+  stepped to ``t_k``, each writes exactly the frames whose sample time lies in
+  ``(t_{k-1}, t_k]`` (FTS 1250 S/s: 5 per 4 ms period; IMU 200 Hz: 0.8 per period, by
+  simulated time), each carrying the newest virtual-robot reading at or before its sample
+  time (zero-order hold of the 250 Hz readings).  In lockstep the SYNC is answered only
+  when the RS485 and IMU servers have published those frames into the shared memory
+  (bounded by :data:`SERIAL_WAIT_S`), so the controller's read of cycle k sees the FTS and
+  IMU values of cycle k: a platform run is reproducible frame for frame.
 """
 
 from __future__ import annotations
@@ -60,10 +66,15 @@ from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import AmplifierMode, CommandSet, SensorSnapshot
 
 __all__ = ["VirtualRobotMotor", "LockstepEmulation", "command_from_demands",
-           "motor_samples", "main"]
+           "motor_samples", "main", "SERIAL_WAIT_S"]
 
 log = logging.getLogger(__name__)
 _UNITS = [joint_units(m.joint) for m in MOTORS_BY_INDEX]
+SERIAL_WAIT_S = 1.0
+"""Lockstep: how long a cycle waits for the serial servers to publish its frames (a
+loaded machine needs a few ms; a dead server costs this once per cycle, counted in the
+``emulation`` record's ``serial_late``)."""
+_TIME_EPS_S = 1e-9  # sample time vs snapshot time: float sums of periods
 
 
 class VirtualRobotMotor:
@@ -139,11 +150,18 @@ class LockstepEmulation:
     :attr:`imu_path`)."""
 
     def __init__(self, buses: dict[int, can.BusABC], robot, segment: Segment | None = None,
-                 serial: bool = True):
+                 serial: bool = True, serial_lockstep: bool | None = None):
         self.robot = robot
         self.segment = segment
         self.period_s = robot.control_period_s
         self.snapshot = robot.read()  # t = 0: the reading of cycle 1
+        # the virtual robot's readings by model time (the serial emulators' sources)
+        self._history: list[tuple[float, SensorSnapshot]] = [(0.0, self.snapshot)]
+        if serial_lockstep is None:  # wait for the serial servers when the CAN server does
+            serial_lockstep = segment is not None and bool(segment.read("flags")["lockstep"])
+        self.serial_lockstep = serial_lockstep
+        self.serial_frames = 0
+        self.serial_late = 0
         samples = motor_samples(self.snapshot)
         self.backends = [VirtualRobotMotor(s) for s in samples]
         self.emulators: dict[int, EposEmulator] = {}  # motor index -> emulator
@@ -167,12 +185,14 @@ class LockstepEmulation:
                     emu.advance_to(-1.5 * EPOS_SAMPLE_PERIOD_S)
                     emu.advance_to(0.0)
                     self.emulators[m.index] = emu
-        self._notifiers = [can.Notifier(bus, [_Tagger(n, self._queue)], 0.05)
-                           for n, bus in buses.items()]
+        self._notifiers = []
+        for n, bus in buses.items():
+            if callable(getattr(bus, "add_listener", None)):  # simulated bus of the CAN hub
+                bus.add_listener(lambda msg, n=n: self._queue.put((n, msg)))
+            else:  # python-can virtual
+                self._notifiers.append(can.Notifier(bus, [_Tagger(n, self._queue)], 0.05))
         self.fts_emulators: list = []
         self.imu_emulator = None
-        self._wrench = {"right": self.snapshot.fts_right.as_array(),
-                        "left": self.snapshot.fts_left.as_array()}
         if serial:
             self._start_serial()
         self._stop = threading.Event()
@@ -188,15 +208,83 @@ class LockstepEmulation:
         from aaubot.platform.serial.xsens_emulator import XsensEmulator
 
         calibration = ThreeBeamSensor().calibration()
-        signals = {side: FootBridgeSignals(lambda t, s=side: self._wrench[s], calibration)
-                   for side in ("right", "left")}
+        signals = {side: FootBridgeSignals(
+            lambda t, s=side: getattr(self.snapshot_at(t), f"fts_{s}").as_array(), calibration)
+            for side in ("right", "left")}
+        clock = self._model_time
         for spec in AMPLIFIERS:  # seed Table 4.1 order
             side = "right" if spec.foot is Foot.RIGHT else "left"
             emu = LorenzAmplifierEmulator(spec.sw_id, spec.hw_id,
                                           signals[side].for_beam(spec.beam),
-                                          noise_counts_rms=0.0)  # noise: the robot's own
+                                          noise_counts_rms=0.0,  # noise: the robot's own
+                                          clock=clock)
             self.fts_emulators.append(emu.start())
-        self.imu_emulator = XsensEmulator(lambda t: self.snapshot.imu).start()
+        self.imu_emulator = XsensEmulator(lambda t: self.snapshot_at(t).imu,
+                                          clock=clock).start()
+
+    def _model_time(self) -> float:
+        return self.model_time_s
+
+    def snapshot_at(self, t_s: float) -> SensorSnapshot:
+        """The newest virtual-robot reading taken at or before model time ``t_s``."""
+        for t, snap in reversed(self._history):
+            if t <= t_s + _TIME_EPS_S:
+                return snap
+        return self._history[0][1]
+
+    def _emit_serial(self) -> None:
+        """Write the serial frames due at the model time; in lockstep wait until the
+        RS485 and IMU servers have published the newest of them (its counter, with a
+        sample count that moved on; the FTS parser drops the frames it finds sync on)."""
+        t = self.model_time_s
+        wait = self.serial_lockstep and self.segment is not None
+        if wait:
+            fts = self.segment.read("fts")
+            imu = self.segment.read("imu")
+        expect = []
+        for j, emu in enumerate(self.fts_emulators):
+            n = emu.emit_until(t)
+            self.serial_frames += n
+            if n and wait:
+                expect.append(("fts", j, int(fts["amplifier"][j]["sequence"]) + 1,
+                               (emu.frames_emitted - 1) & 0xFF))
+        if self.imu_emulator is not None:
+            n = self.imu_emulator.emit_until(t)
+            self.serial_frames += n
+            if n and wait:
+                expect.append(("imu", 0, int(imu["sequence"]) + 1,
+                               (self.imu_emulator.packets_emitted - 1) & 0xFFFF))
+        if expect:
+            self._await_published(expect)
+
+    def _await_published(self, expect: list[tuple[str, int, int, int]]) -> None:
+        deadline = time.monotonic() + SERIAL_WAIT_S
+        seg = self.segment
+        while True:
+            fts = seg.read("fts")
+            imu = seg.read("imu")
+            pending = []
+            for kind, j, sequence, counter in expect:
+                if kind == "fts":
+                    emu = self.fts_emulators[j]
+                    rec = fts["amplifier"][j]
+                    done = int(rec["sequence"]) >= sequence and int(rec["counter"]) == counter
+                else:
+                    emu = self.imu_emulator
+                    done = int(imu["sequence"]) >= sequence and \
+                        int(imu["packet_counter"]) == counter
+                if not done and emu.present:  # an unplugged device is not waited for
+                    pending.append((kind, j, sequence, counter))
+            if not pending:
+                return
+            if time.monotonic() > deadline:
+                self.serial_late += 1
+                log.warning("emulation: serial frames of t = %.3f s not published within "
+                            "%g s: %s", self.model_time_s, SERIAL_WAIT_S,
+                            ", ".join(f"{k} {j}" for k, j, *_ in pending))
+                return
+            expect = pending
+            time.sleep(100e-6)
 
     @property
     def fts_paths(self) -> list[str]:
@@ -224,9 +312,9 @@ class LockstepEmulation:
             for backend, sample in zip(self.backends, motor_samples(self.snapshot),
                                        strict=True):
                 backend.sample = sample
-            self._wrench = {"right": self.snapshot.fts_right.as_array(),
-                            "left": self.snapshot.fts_left.as_array()}
+            self._history = [*self._history[-2:], (t_next, self.snapshot)]
             self.model_time_s = t_next
+        self._emit_serial()
         for number, msg in sorted(self._pending_sync.items()):
             self.networks[number].notify(COB_SYNC, msg.data, self.model_time_s)
         self._pending_sync.clear()
@@ -301,9 +389,10 @@ class LockstepEmulation:
             rec["drive_enabled"][k] = emu.enabled
             rec["node_present"][k] = emu.network is not None
         for k, emu in enumerate(self.fts_emulators[:N_FTS_AMPLIFIERS]):
-            rec["fts_present"][k] = emu._pty is not None and not emu._pty.closed
-        imu = self.imu_emulator
-        rec["imu_present"] = imu is not None and imu._pty is not None and not imu._pty.closed
+            rec["fts_present"][k] = emu.present
+        rec["imu_present"] = self.imu_emulator is not None and self.imu_emulator.present
+        rec["serial_frames"] = self.serial_frames
+        rec["serial_late"] = self.serial_late
         self.segment.write("emulation", rec)
         status = np.zeros(1, self.segment.record("servers").dtype)[0]
         status["pid"] = _pid()

@@ -39,9 +39,27 @@ from aaubot.platform.shm.layout import (
     device_slot,
 )
 
-__all__ = ["FtsServer", "ImuServer", "main_fts", "main_imu"]
+__all__ = ["FtsServer", "ImuServer", "main_fts", "main_imu", "serial_timers"]
 
 log = logging.getLogger(__name__)
+
+
+def serial_timers(segment: Segment) -> dict:
+    """The drivers' silence timers for this platform (seed 4.4.2: silent, give up after
+    5 s; foot wrench only from frames younger than 50 ms).
+
+    Emulated devices run on the model clock (M5, M7): they are quiet while the emulation
+    waits (before the CAN server's first cycle; in lockstep whenever the controller
+    thinks), so the give-up is 30 s; in lockstep wall-clock age says nothing about a
+    frame (the emulation waits for the servers instead), so silence is reported after
+    2 s and the foot wrench takes the newest frames whatever their age.  An unplugged
+    port is DISCONNECTED at once in every case."""
+    flags = segment.read("flags")
+    if not flags["emulate"]:
+        return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
+    if flags["lockstep"]:
+        return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
+    return {"watchdog_timeout_s": 0.05, "give_up_after_s": 30.0, "foot_max_age_s": 0.05}
 
 
 class _SerialServer:
@@ -106,13 +124,15 @@ class FtsServer(_SerialServer):
     role = ServerRole.RS485
 
     def __init__(self, segment: Segment, ports: list[str], calibration=None,
-                 watchdog_timeout_s: float = 0.05, give_up_after_s: float = 5.0):
+                 watchdog_timeout_s: float = 0.05, give_up_after_s: float = 5.0,
+                 foot_max_age_s: float | None = 0.05):
         from aaubot.platform.calibration import ThreeBeamSensor
         from aaubot.platform.serial.fts_layout import AMPLIFIERS, Foot
         from aaubot.platform.serial.lorenz_driver import FtsAmplifierDriver, FtsFootReader
 
         super().__init__(segment)
         self.status(ServerState.STARTING)
+        self.foot_max_age_s = foot_max_age_s
         self.calibration = calibration or ThreeBeamSensor().calibration()
         self.drivers = []
         try:
@@ -166,7 +186,7 @@ class FtsServer(_SerialServer):
                          self.device_rate(slot, st.samples))
         for idx, reader in self.feet.items():
             foot = v["foot"][idx]
-            w = reader.wrench(max_age_s=0.05)
+            w = reader.wrench(max_age_s=self.foot_max_age_s)
             if w is None:
                 foot["valid"] = 0
             else:
@@ -189,9 +209,10 @@ class ImuServer(_SerialServer):
     loop_period_s = 0.002
 
     def __init__(self, segment: Segment, port: str, watchdog_timeout_s: float = 0.05,
-                 give_up_after_s: float = 5.0):
+                 give_up_after_s: float = 5.0, foot_max_age_s: float | None = None):
         from aaubot.platform.serial.xsens_driver import XsensDriver
 
+        del foot_max_age_s  # the IMU has no feet (one set of timers for both servers)
         super().__init__(segment)
         self.status(ServerState.STARTING)
         self.driver = XsensDriver(port, watchdog_timeout_s=watchdog_timeout_s,
@@ -266,7 +287,8 @@ def main_fts(argv: list[str] | None = None) -> int:
     if not args.fts:
         print("fts-server: error: no FTS device path (--fts PATH)", file=sys.stderr)
         return 2
-    return _serve(lambda seg: FtsServer(seg, args.fts), ServerRole.RS485, "fts-server", args)
+    return _serve(lambda seg: FtsServer(seg, args.fts, **serial_timers(seg)), ServerRole.RS485,
+                  "fts-server", args)
 
 
 def main_imu(argv: list[str] | None = None) -> int:
@@ -274,7 +296,8 @@ def main_imu(argv: list[str] | None = None) -> int:
     p.add_argument("--shm", required=True)
     p.add_argument("--imu", required=True, metavar="PATH", help="serial device of the MTi")
     args = p.parse_args(argv)
-    return _serve(lambda seg: ImuServer(seg, args.imu), ServerRole.IMU, "imu-server", args)
+    return _serve(lambda seg: ImuServer(seg, args.imu, **serial_timers(seg)), ServerRole.IMU,
+                  "imu-server", args)
 
 
 if __name__ == "__main__":

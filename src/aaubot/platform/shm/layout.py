@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 MAGIC = b"AAUBOTSM"
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 HEADER_SIZE = 1024
 SHM_DIR = Path("/dev/shm")
 RING_SLOTS = 16
@@ -227,6 +227,8 @@ EMULATION_DTYPE = np.dtype([
     ("node_present", "u1", (N_MOTORS,)),  # emulated EPOS on its bus
     ("fts_present", "u1", (N_FTS_AMPLIFIERS,)),
     ("imu_present", "u1"), ("_pad", "u1", (7,)),
+    ("serial_frames", "<u8"),  # FTS frames + IMU packets emitted (lockstep: by model time)
+    ("serial_late", "<u8"),  # lockstep cycles whose serial frames were not published in time
 ], align=True)
 
 EMU_CONTROL_DTYPE = np.dtype([

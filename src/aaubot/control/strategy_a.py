@@ -22,6 +22,9 @@ Per support side (SSP-R, SSP-L) one discrete LQG on the 38-state model of eq. 5.
   entries dropped: 17 actuated inputs here), times ``q_scale`` / ``r_scale``; the SSP-L
   controller uses the mirror image (joint i of SSP-R <-> its mirror in SSP-L), as the seed
   says the two are "done analogously".
+* **Gravity feed-forward**: the steady-state torque is the support model's gravity torque
+  at the reference pose (Pinocchio, every tick) instead of the linear ``u_0 + N_u r``,
+  so the controller designed at one pose holds the others of a gait (K10).
 * **Reference prefilter**: a first-order low-pass (``reference_filter_s``) shapes steps of
   the reference; an ankle step taken at once asks for more torque than a foot can take
   without rolling on its edge (m g x half the sole width ~ 18 N m), K10.
@@ -77,6 +80,8 @@ class StrategyAConfig:
     flat_foot_stiffness_nm_per_rad: float = 2e4
     max_integral_rad_s: float = 0.5
     reference_filter_s: float = 0.0
+    gravity_feedforward: bool = True
+    operating_point: str = "start"  # "start": the reference's first pose; "zero" (Fig. 7.4)
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -93,7 +98,8 @@ class StrategyAConfig:
                    float(d["kalman_q"]), float(d["kalman_r"]),
                    blend if isinstance(blend, str) else float(blend),
                    float(d["flat_foot_stiffness_nm_per_rad"]), float(d["max_integral_rad_s"]),
-                   float(d["reference_filter_s"]))
+                   float(d["reference_filter_s"]), bool(d["gravity_feedforward"]),
+                   str(d["operating_point"]))
 
 
 class SupportLQG:
@@ -108,6 +114,8 @@ class SupportLQG:
         toe = Joint.RIGHT_TOE if support == "right" else Joint.LEFT_TOE
         dyn.toe_stiffness[toe.index] = cfg.flat_foot_stiffness_nm_per_rad
         lin = linearize(dyn, theta0=theta0, sample_time_s=period_s)
+        self.dyn = dyn
+        self.gravity_feedforward = cfg.gravity_feedforward
         self.support = support
         self.lin = lin
         n, m = lin.Ad.shape[0], lin.Bd.shape[1]
@@ -141,10 +149,12 @@ class SupportLQG:
         self.z = np.zeros(len(ACT))
         self._started = False
 
-    def update(self, theta_meas: np.ndarray, r_act: np.ndarray, u_prev: np.ndarray
-               ) -> np.ndarray:
+    def update(self, theta_meas: np.ndarray, r_act: np.ndarray, u_prev: np.ndarray,
+               r_full: np.ndarray | None = None) -> np.ndarray:
         """Measured 19 angles, reference of the 17 actuated ones, last applied torque (17)
-        -> this side's torque (17)."""
+        -> this side's torque (17).  With ``gravity_feedforward`` the steady-state torque is
+        the model's gravity torque at the reference pose ``r_full`` (19 angles) instead of
+        the linear model's ``u_0 + N_u r``."""
         y = theta_meas - self.x0[:N_JOINTS]
         if not self._started:
             self.dx[:N_JOINTS] = y
@@ -154,8 +164,13 @@ class SupportLQG:
         r_dev = r_act - self.x0[ACT]
         self.z = np.clip(self.z + self.T * (r_act - theta_meas[ACT]), -self.max_integral,
                          self.max_integral)
-        return self.u0 + self.Nu @ r_dev - self.L @ (self.dx - self.Nx @ r_dev) \
-            - self.Li @ self.z
+        if self.gravity_feedforward and r_full is not None:
+            from aaubot.dynamics.linear import operating_torque_nm
+
+            u_ss = operating_torque_nm(self.dyn, r_full, ACTUATED)[ACT]
+        else:
+            u_ss = self.u0 + self.Nu @ r_dev
+        return u_ss - self.L @ (self.dx - self.Nx @ r_dev) - self.Li @ self.z
 
 
 class StrategyA:
@@ -166,7 +181,8 @@ class StrategyA:
     def __init__(self, cfg: dict, theta0: np.ndarray | None = None):
         self.cfg = StrategyAConfig.from_dict(cfg["strategy_a"])
         self.period_s = float(cfg["loop"]["period_s"])
-        self._theta0 = np.zeros(N_JOINTS) if theta0 is None else np.asarray(theta0, float)
+        self._theta0 = np.zeros(N_JOINTS) if theta0 is None or self.cfg.operating_point == \
+            "zero" else np.asarray(theta0, float)
         self.estimator = BodyStateEstimator()
         self.zmp_estimator = ZmpEstimator(ZmpEstimatorConfig.from_dict(cfg["zmp_estimator"]),
                                           self.estimator.foot_mass_kg)
@@ -230,8 +246,10 @@ class StrategyA:
         tau_f = self.cfg.reference_filter_s
         self._r += (self.period_s / (tau_f + self.period_s)) * (r_act - self._r)
         r_act = self._r
-        u_l = self.sides["left"].update(theta, r_act, self.u)
-        u_r = self.sides["right"].update(theta, r_act, self.u)
+        r_full = ref.q_rad.copy()
+        r_full[ACT] = r_act
+        u_l = self.sides["left"].update(theta, r_act, self.u, r_full)
+        u_r = self.sides["right"].update(theta, r_act, self.u, r_full)
         u = np.clip(rho * u_l + (1.0 - rho) * u_r, -self._tau_max, self._tau_max)
         self.u, self.rho = u, rho
         p = self.proposal

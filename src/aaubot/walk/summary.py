@@ -6,8 +6,9 @@
 * ``fell``: the fall criterion of :mod:`aaubot.walk.truth` (pelvis height, torso tilt).
 * ``distance_m``: forward travel of the midpoint of the two toe joints (ground truth).
 * ``duration_s``: simulated time run.
-* ``joint_tracking_rms_deg`` / ``_max_deg``: the 17 actuated joints, true angle against the
-  commanded reference (the gait's angles plus the ZMP controller's torso offsets), every
+* ``joint_tracking_rms_deg`` / ``_max_deg``: the 17 actuated joints, true angle (encoder
+  angle on the platform backend, which has no simulator truth) against the commanded
+  reference (the gait's angles plus the ZMP controller's torso offsets), every
   tick, RMS and largest absolute error; ``*_vs_gait_*`` against the gait's angles alone.
 * ``zmp_tracking_mean_error_m``: mean absolute error of the true ZMP (CoP of the floor
   contacts) against the plan's ZMP reference, [x, y] (the seed's "mean following error").
@@ -63,8 +64,10 @@ def summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
     last = log.n - 1 if fall_tick is None else fall_tick
     touchdowns = int(np.count_nonzero(td <= last))
     steps_completed = max(0, min(touchdowns - 1, opts.steps))
-    e = np.degrees(log.q_true[rows][:, ACT] - log.q_cmd[rows][:, ACT])
-    eg = np.degrees(log.q_true[rows][:, ACT] - log.q_ref[rows][:, ACT])
+    # the simulator's angles; without a simulator (platform backend) the encoders'
+    q_src = log.q_true if np.isfinite(log.q_true[rows]).any() else log.q_meas
+    e = np.degrees(q_src[rows][:, ACT] - log.q_cmd[rows][:, ACT])
+    eg = np.degrees(q_src[rows][:, ACT] - log.q_ref[rows][:, ACT])
     ok = np.all(np.isfinite(e), axis=1)
     e, eg = e[ok], eg[ok]
     zt, zr, ze = log.zmp_true[rows], log.zmp_ref[rows], log.zmp_est[rows]

@@ -5,9 +5,13 @@
 2. The control loop ``read -> write -> step`` through the whole emulated platform
    (lockstep, separate processes, CAN frames, ptys) vs the same loop on the in-process
    virtual robot: period p50/p99 and jitter p99 (|period - median|), optionally with the
-   other core busy (``--busy-core``).
+   other core busy (``--busy-core``), for each CAN transport (``inprocess``: CAN server
+   inside the emulation process on python-can virtual buses; ``hub``: CAN server process
+   on the loopback CAN hub), with cycles/s and the hub run's period over the in-process
+   transport's.
 
     .venv/bin/python benchmarks/bench_shm.py [--cycles 250] [--busy-core]
+        [--can-transport inprocess,hub]
 """
 
 from __future__ import annotations
@@ -67,29 +71,42 @@ def _stats(periods: np.ndarray) -> dict:
             "jitter_p99_ms": float(np.percentile(np.abs(periods - med), 99)) * 1e3}
 
 
-def bench_loop(cycles: int) -> dict:
+def bench_loop(cycles: int, transports: tuple[str, ...] = ("inprocess", "hub")) -> dict:
     ref = _stats(_loop(VirtualRobot(SimConfig(seed=0)), cycles))
-    io, handle = open_platform(True, PlatformConfig(seed=0))
-    try:
-        plat = _stats(_loop(io, cycles))
-    finally:
-        io.close()
-        handle.close()
-    return {"in_process": ref, "platform": plat,
-            "platform_over_in_process_p50": plat["period_p50_ms"] / ref["period_p50_ms"],
-            "real_time_250hz": plat["period_p99_ms"] <= 4.0}
+    out: dict = {"in_process": ref}
+    for transport in transports:
+        io, handle = open_platform(True, PlatformConfig(seed=0, can_transport=transport))
+        try:
+            t0 = time.perf_counter()
+            periods = _loop(io, cycles)
+            wall = time.perf_counter() - t0
+        finally:
+            io.close()
+            handle.close()
+        plat = _stats(periods)
+        plat["cycles_per_s"] = cycles / wall
+        plat["over_in_process_p50"] = plat["period_p50_ms"] / ref["period_p50_ms"]
+        plat["real_time_250hz"] = plat["period_p99_ms"] <= 4.0
+        out[f"platform_{transport}"] = plat
+    if {"inprocess", "hub"} <= set(transports):
+        out["hub_over_inprocess_p50"] = (out["platform_hub"]["period_p50_ms"]
+                                         / out["platform_inprocess"]["period_p50_ms"])
+    return out
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cycles", type=int, default=250)
     p.add_argument("--busy-core", action="store_true")
+    p.add_argument("--can-transport", default="inprocess,hub",
+                   help="comma-separated CAN transports to run (inprocess, hub)")
     args = p.parse_args()
     busy = None
     if args.busy_core:
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        out = {"seqlock": bench_seqlock(), "loop": bench_loop(args.cycles),
+        transports = tuple(args.can_transport.split(","))
+        out = {"seqlock": bench_seqlock(), "loop": bench_loop(args.cycles, transports),
                "busy_core": args.busy_core, "cpus": os.cpu_count()}
     finally:
         if busy is not None:

@@ -38,7 +38,10 @@ from aaubot.robotio.interface import (
     Wrench,
 )
 
-__all__ = ["ShmRobotIO", "open_platform", "snapshot_from_records", "FIRST_MOTOR_OF_JOINT"]
+__all__ = ["ShmRobotIO", "open_platform", "snapshot_from_records", "FIRST_MOTOR_OF_JOINT",
+           "PlatformConfig", "CAN_TRANSPORTS"]
+
+CAN_TRANSPORTS = ("inprocess", "hub")
 
 FIRST_MOTOR_OF_JOINT = np.full(N_JOINTS, -1)
 """Motor index whose encoder/potentiometer gives each joint's reading (unit 1, Table K.1);
@@ -220,6 +223,14 @@ class PlatformConfig:
     q0_deg: tuple[float, ...] | None = None  # initial pose (19 joint angles, deg)
     enable: tuple[Measurement, ...] = tuple(Measurement)
     start_timeout_s: float = 60.0
+    # emulation: "inprocess" = CAN server inside the emulation process on python-can
+    # virtual buses (M4); "hub" = CAN server in its own process on the loopback CAN hub
+    can_transport: str = "hub"
+
+    def __post_init__(self) -> None:
+        if self.can_transport not in CAN_TRANSPORTS:
+            raise ConfigError(f"can_transport {self.can_transport!r}: expected one of "
+                              f"{', '.join(CAN_TRANSPORTS)}")
 
 
 def open_platform(emulate: bool = True, config: PlatformConfig | None = None):

@@ -52,6 +52,10 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
                    metavar="KIND:INDEX@S",
                    help="fault injection: pull a device's cable S seconds after start")
     p.add_argument("--seed", type=int, default=0, help="virtual robot noise seed")
+    p.add_argument("--can-transport", default="hub", choices=["inprocess", "hub"],
+                   help="inprocess: the CAN server runs inside the emulation process on "
+                        "python-can virtual buses; hub: the CAN server is its own process on "
+                        "the loopback CAN hub (127.0.0.1 TCP, bit-timed). Default hub")
     p.add_argument("--json", action="store_true", help="print status and report as JSON")
     p.set_defaults(func=_cmd_up)
 
@@ -76,7 +80,8 @@ def _summary(status: dict) -> str:
 
 
 def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
-           unplug: list[tuple[str, int, float]], as_json: bool, out=None) -> int:
+           unplug: list[tuple[str, int, float]], as_json: bool, out=None,
+           can_transport: str = "hub") -> int:
     from aaubot.platform.robotio import PlatformConfig
     from aaubot.platform.servers.supervisor import Platform
     from aaubot.platform.shm.layout import DeviceKind
@@ -84,7 +89,7 @@ def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
 
     out = sys.stdout if out is None else out
     config = PlatformConfig(mode=AmplifierMode[mode.upper()], lockstep=False,
-                            mirror_port=mirror_port, seed=seed)
+                            mirror_port=mirror_port, seed=seed, can_transport=can_transport)
     plat = Platform.start_emulated(config)
     t0 = time.monotonic()
     pending = sorted(unplug, key=lambda u: u[2])
@@ -134,4 +139,5 @@ def _cmd_up(args) -> int:
         raise ConfigError("no robot attached: run `aaubot platform up --emulate`")
     if args.seconds is not None and not args.seconds > 0:
         raise ConfigError(f"--seconds must be > 0, got {args.seconds}")
-    return run_up(args.seconds, args.mirror_port, args.mode, args.seed, args.unplug, args.json)
+    return run_up(args.seconds, args.mirror_port, args.mode, args.seed, args.unplug, args.json,
+                  can_transport=args.can_transport)

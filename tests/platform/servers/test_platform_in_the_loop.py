@@ -3,7 +3,8 @@
 Commands go out as CAN frames to the emulated EPOS amplifiers, the virtual robot behind
 them steps in lockstep, the readings come back through TxPDOs (encoders, velocity,
 current, potentiometers) and through ptys (FTS via Lorenz SOSM, IMU via Xsens MTData2)
-into the shared memory and out of ShmRobotIO.
+into the shared memory and out of ShmRobotIO.  Everything runs in lockstep, so the
+comparison is exact up to the wire formats' quantisation, for both CAN transports.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import pytest
 
 from aaubot.errors import ConfigError
 from aaubot.platform.can.units import POT_RAD_PER_STEP
-from aaubot.platform.robotio import PlatformConfig, open_platform
+from aaubot.platform.robotio import CAN_TRANSPORTS, PlatformConfig, open_platform
 from aaubot.robot.joints import Joint
 from aaubot.robotio.interface import AmplifierMode, CommandSet
 from aaubot.sim.robot import SimConfig, VirtualRobot, position_command
@@ -47,11 +48,18 @@ def _run(io, cycles: int, extra=None):
 
 
 @pytest.fixture(scope="module")
-def runs():
+def reference():
     ref_robot = VirtualRobot(SimConfig(control_period_s=0.004, seed=0))
-    ref = _run(ref_robot, CYCLES)
-    ref_final = ref_robot.ground_truth()
-    io, handle = open_platform(True, PlatformConfig(seed=0))
+    return _run(ref_robot, CYCLES), ref_robot.ground_truth()
+
+
+@pytest.fixture(scope="module", params=CAN_TRANSPORTS)
+def runs(request, reference):
+    """The same run through the platform, once per CAN transport: ``inprocess`` (CAN
+    server inside the emulation process, python-can virtual buses) and ``hub`` (CAN server
+    process on the loopback CAN hub over 127.0.0.1 TCP)."""
+    ref, ref_final = reference
+    io, handle = open_platform(True, PlatformConfig(seed=0, can_transport=request.param))
     try:
         with pytest.raises(ConfigError, match="all motors must share it"):
             bad = position_command(np.zeros(19), AmplifierMode.POSITION)

@@ -2,8 +2,9 @@
 
 ``<interface>:<channel>`` for any python-can interface, e.g. ``pcan:PCAN_USBBUS1`` (the
 seed's PEAK adapters), ``socketcan:can0``, ``virtual:aaubot-1`` (python-can's in-process
-bus: both ends must live in one process), or ``hub:<host>:<port>/<bus>`` for the CAN
-helper's multi-process loopback hub (:mod:`aaubot.platform.can.hub`, when present).
+bus: both ends must live in one process), or ``hub:127.0.0.1:<port>/<bus>`` for bus
+``<bus>`` of the multi-process loopback hub (:mod:`aaubot.platform.can.hub`; the
+emulation process hosts it with ``--can-hub``).
 A spec that does not open stops start-up with a :class:`DeviceError` naming it.
 """
 
@@ -32,10 +33,15 @@ def open_can_bus(spec: str) -> can.BusABC:
         if not hub_available():
             raise DeviceError(f"CAN bus {spec!r}: the loopback hub transport "
                               "(aaubot.platform.can.hub) is not installed")
-        from aaubot.platform.can import hub  # type: ignore[attr-defined]
+        from aaubot.platform.can.hub import HubCanBus
 
+        host, _, rest = channel.rpartition(":")
+        if host not in ("", "127.0.0.1", "localhost"):
+            raise ConfigError(f"CAN bus {spec!r}: the hub listens on 127.0.0.1 only")
         try:
-            return hub.open_bus(channel)  # adapter: the hub's client constructor
+            # the driver's side: one FIFO transmitter (a USB-CAN adapter), frames
+            # delivered to its synchronous listeners (no recv queue)
+            return HubCanBus(rest, name="driver", fifo=True, queue_messages=False)
         except (OSError, can.CanError, ValueError) as exc:
             raise DeviceError(f"cannot open CAN bus {spec!r}: {exc}") from None
     try:

@@ -445,17 +445,34 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-serial", action="store_true")
     p.add_argument("--can-server", action="store_true",
                    help="also run the CAN server here, on python-can virtual buses sharing "
-                        "the --bus channels (no multi-process CAN transport: M4)")
+                        "the --bus channels (--can-transport inprocess, M4)")
+    p.add_argument("--can-hub", action="store_true",
+                   help="host the five buses as a loopback CAN hub on 127.0.0.1 (bit-timed, "
+                        "aaubot.platform.can.hub) for a CAN server in another process; "
+                        "the first line gives its port (--can-transport hub)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="emulation: %(message)s")
     seg = Segment.attach(args.shm)
     specs = parse_bus_specs(args.bus)
-    buses = {n: open_can_bus(s) for n, s in specs.items()}
+    hub = None
+    if args.can_hub:
+        from aaubot.platform.can.epos_emulator import node_transmitter
+        from aaubot.platform.can.hub import CanHub
+        from aaubot.platform.can.simbus import SimCanEndpoint
+
+        hub = CanHub(tuple(range(1, 6))).start()  # Table K.1: five buses
+        # the amplifiers' side: each node arbitrates with its own transmit queue
+        buses = {n: SimCanEndpoint(sim, "epos", fifo=False, transmitter_of=node_transmitter,
+                                   queue_messages=False)
+                 for n, sim in hub.system.buses.items()}
+    else:
+        buses = {n: open_can_bus(s) for n, s in specs.items()}
     q0 = None if args.q0_deg is None else [float(v) for v in args.q0_deg.split(",")]
     emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0), seg,
                             serial=not args.no_serial)
     emu.publish()
-    print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path}), flush=True)
+    print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path,
+                      "can_hub_port": None if hub is None else hub.port}), flush=True)
     emu_thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
     emu_thread.start()
     server = None
@@ -485,6 +502,8 @@ def main(argv: list[str] | None = None) -> int:
             server.stop()
             can_thread.join(2.0)
             server.close()
+        if server is not None or hub is not None:
+            # the CAN server's last control words (disable) may still be on their way
             deadline = time.monotonic() + 1.0
             while time.monotonic() < deadline and any(
                     e.enabled for e in emu.emulators.values() if e.network is not None):
@@ -495,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
         emu.close()
         for b in list(buses.values()) + list(host_buses.values()):
             b.shutdown()
+        if hub is not None:
+            hub.close()
     return code
 
 

@@ -5,9 +5,11 @@ Python program started with its device paths as arguments (seed 4.4.2):
 
 ===================  ===============================================================
 emulation (+ CAN)    virtual robot, 23 EPOS emulators on 5 buses, 6 Lorenz and 1 Xsens
-                     emulator on ptys; the CAN server (sensor server 1 + actuator
-                     server) runs in this process on python-can ``virtual`` buses, as no
-                     multi-process CAN transport exists yet (M4)
+                     emulator on ptys; ``can_transport="inprocess"``: the CAN server
+                     (sensor server 1 + actuator server) runs in this process on
+                     python-can ``virtual`` buses (M4); ``"hub"``: this process hosts
+                     the buses as a loopback CAN hub (127.0.0.1 TCP, bit-timed)
+CAN server           (``"hub"`` only) its own process on ``hub:127.0.0.1:<port>/<n>``
 RS485 server         sensor server 2: six FTS amplifier drivers on the emulators' ptys
 IMU server           the Xsens driver on its pty
 mirror               read-only TCP mirror (when a port is given)
@@ -33,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aaubot.errors import DeviceError
+from aaubot.errors import ConfigError, DeviceError
 from aaubot.platform.servers.watchdog import device_name
 from aaubot.platform.shm.layout import (
     DEVICE_SLOTS,
@@ -153,13 +155,27 @@ class Platform:
 
     def _start_children(self, config) -> None:
         n = self.name
-        buses = [f"--bus={b}=virtual:aaubot-{n}-{b}" for b in range(1, 6)]
-        args = [f"--shm={n}", f"--seed={config.seed}", *buses, "--can-server"]
+        args = [f"--shm={n}", f"--seed={config.seed}"]
         if config.q0_deg is not None:
             args.append("--q0-deg=" + ",".join(f"{v:.9g}" for v in config.q0_deg))
-        emu = self._spawn("emulation+CAN server", ServerRole.CAN,
-                          _python_module("aaubot.platform.servers.emulation", *args), True)
-        paths = self._read_first_line(emu, config.start_timeout_s)
+        transport = getattr(config, "can_transport", "inprocess")
+        if transport == "hub":
+            # the emulation hosts the five buses (loopback hub, 127.0.0.1 TCP); the CAN
+            # server is a process of its own on them, as on the robot with PEAK adapters
+            emu = self._spawn("emulation", ServerRole.EMULATION, _python_module(
+                "aaubot.platform.servers.emulation", *args, "--can-hub"), True)
+            paths = self._read_first_line(emu, config.start_timeout_s)
+            port = int(paths["can_hub_port"])
+            self._spawn("CAN server", ServerRole.CAN, _python_module(
+                "aaubot.platform.servers.can_server", f"--shm={n}",
+                *[f"--bus={b}=hub:127.0.0.1:{port}/{b}" for b in range(1, 6)]), False)
+        elif transport == "inprocess":
+            buses = [f"--bus={b}=virtual:aaubot-{n}-{b}" for b in range(1, 6)]
+            emu = self._spawn("emulation+CAN server", ServerRole.CAN, _python_module(
+                "aaubot.platform.servers.emulation", *args, *buses, "--can-server"), True)
+            paths = self._read_first_line(emu, config.start_timeout_s)
+        else:
+            raise ConfigError(f"CAN transport {transport!r}: expected 'inprocess' or 'hub'")
         self.fts_paths, self.imu_path = paths["fts"], paths["imu"]
         self._spawn("RS485 server", ServerRole.RS485, _python_module(
             "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
@@ -220,9 +236,10 @@ class Platform:
             report = self.status()
         except Exception:  # noqa: BLE001 - the report is best effort
             report = {}
-        order = sorted(self.children, key=lambda c: c.role is not ServerRole.CAN)
-        # the emulation process first: it stops its CAN server (amplifiers off) before
-        # its emulators; then the serial servers and the mirror
+        order = sorted(self.children, key=lambda c: (c.role is not ServerRole.CAN,
+                                                     c.role is ServerRole.EMULATION))
+        # the CAN server first (amplifiers off; in process it stops before the emulators
+        # of its process), then the serial servers and the mirror, then the emulation
         for child in order:
             if child.proc.poll() is None:
                 child.proc.send_signal(signal.SIGTERM)

@@ -7,8 +7,13 @@ control loop sends one set-point per period.  Modes (:class:`PostureMode`):
 * ``PROFILE_POSITION`` -- the seed's choice: target -> trajectory generator -> PID + feed-forward;
 * ``POSITION`` -- the period's sample straight into the PID (no generator); default (K2);
 * ``VELOCITY`` -- cascade: the EPOS velocity PI runs at 1 ms on
-  ``qd_cmd = qd_ref + k_p (q_ref - q_meas)`` from this loop (smooth currents, no set-point
-  kick of the PID's D term; K2).
+  ``qd_cmd = qd_d + k_p (q_d - q_meas)`` from this loop (smooth currents, no set-point
+  kick of the PID's D term; K2).  The demand ``q_d`` is the reference through a rate limit
+  of ``demand_velocity_fraction`` x the Table 5.2 joint speed and
+  ``demand_acceleration_rad_s2`` -- the job of the EPOS trajectory generator in profile
+  position mode: equal to the reference while it moves less than the speed limit per
+  period, a trapezoidal ramp after a jump.  The command's position field carries ``q_d`` (the
+  supervisor's following-error check works on it).
 
 Dual-motor joints 3, 4, 5, 10, 11, 12 (Table 5.2) -- :class:`LoadSharing`:
 
@@ -79,6 +84,8 @@ class PostureConfig:
     sharing: LoadSharingMethod = LoadSharingMethod.MASTER_SLAVE
     slave_filter_time_constant_s: float = 0.008
     velocity_loop_gain_per_s: float = 20.0  # VELOCITY cascade outer gain k_p
+    demand_velocity_fraction: float = 0.5  # demand rate limit: this x Table 5.2 (VELOCITY)
+    demand_acceleration_rad_s2: float = 10.0  # demand acceleration limit (VELOCITY)
 
     @classmethod
     def from_dict(cls, posture: dict, sharing: dict) -> PostureConfig:
@@ -87,7 +94,9 @@ class PostureConfig:
             raise ConfigError("control.load_sharing.slave_filter_time_constant_s must be >= 0")
         return cls(_enum(PostureMode, posture["mode"], "control.posture.mode"),
                    _enum(LoadSharingMethod, sharing["method"], "control.load_sharing.method"),
-                   tau, float(posture.get("velocity_loop_gain_per_s", 20.0)))
+                   tau, float(posture["velocity_loop_gain_per_s"]),
+                   float(posture["demand_velocity_fraction"]),
+                   float(posture["demand_acceleration_rad_s2"]))
 
 
 class PostureController:
@@ -108,10 +117,16 @@ class PostureController:
             self.mode[SLAVE] = int(AmplifierMode.DISABLED)
         tau = self.config.slave_filter_time_constant_s
         self._alpha = self.period_s / (tau + self.period_s)
+        vmax = default_description().max_velocity_rad_s  # Table 5.2 (inf for the toes)
+        self._v_max = np.where(np.isfinite(vmax), vmax, 1e6) * self.config.demand_velocity_fraction
+        self._step_max = self._v_max * self.period_s
+        self._acc_max = self.config.demand_acceleration_rad_s2
         self.reset()
 
     def reset(self) -> None:
         self._slave_current_a = np.zeros(len(SLAVE))
+        self._demand: np.ndarray | None = None
+        self._demand_v: np.ndarray | None = None
 
     def update(self, q_ref_rad: np.ndarray, qd_ref_rad_s: np.ndarray,
                q_meas_rad: np.ndarray, motor_current_a: np.ndarray,
@@ -119,12 +134,31 @@ class PostureController:
                current_a: np.ndarray) -> None:
         """Fill ``mode``, ``position_rad``, ``velocity_rad_s``, ``current_a`` (23 each)."""
         mode[:] = self.mode
-        position_rad[:] = q_ref_rad[MOTOR_JOINT]
         if self.config.mode is PostureMode.VELOCITY:
-            q = np.where(np.isfinite(q_meas_rad), q_meas_rad, q_ref_rad)
-            v = qd_ref_rad_s + self.config.velocity_loop_gain_per_s * (q_ref_rad - q)
+            # demand: the reference through a trapezoidal generator (what the EPOS does in
+            # profile position mode): equal to it while the gait moves smoothly, a ramp
+            # with the velocity and acceleration limits after a jump
+            if self._demand is None:
+                self._demand, self._demand_v = q_ref_rad.copy(), np.zeros_like(q_ref_rad)
+            T = self.period_s
+            d = q_ref_rad - self._demand
+            follow = np.abs(d) <= self._step_max  # within one period's travel: follow
+            v_brake = np.sign(d) * np.sqrt(2.0 * self._acc_max * np.abs(d))
+            v_goal = np.minimum(np.maximum(v_brake, -self._v_max), self._v_max)
+            dv = np.minimum(np.maximum(v_goal - self._demand_v, -self._acc_max * T),
+                            self._acc_max * T)
+            v_new = np.where(follow, qd_ref_rad_s, self._demand_v + dv)
+            step = np.where(follow, d, 0.5 * (self._demand_v + v_new) * T)
+            overshoot = ~follow & (np.abs(step) > np.abs(d))
+            step = np.where(overshoot, d, step)
+            self._demand += step
+            self._demand_v = np.where(overshoot, 0.0, v_new)
+            q = np.where(np.isfinite(q_meas_rad), q_meas_rad, self._demand)
+            v = self._demand_v + self.config.velocity_loop_gain_per_s * (self._demand - q)
             velocity_rad_s[:] = v[MOTOR_JOINT]
+            position_rad[:] = self._demand[MOTOR_JOINT]
         else:
+            position_rad[:] = q_ref_rad[MOTOR_JOINT]
             velocity_rad_s[:] = qd_ref_rad_s[MOTOR_JOINT]
         current_a[:] = 0.0
         if self.config.sharing is LoadSharingMethod.MASTER_SLAVE:

@@ -271,7 +271,16 @@ def run_walk(opts: WalkOptions) -> WalkResult:
     tree = build_tree(opts.assignments)
     reference, gait_scores = plan_reference(tree, opts.gait, opts.steps, opts.seconds)
     ticks = reference.n if opts.seconds is None else int(round(opts.seconds / reference.period_s))
-    robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
+    if gait_scores and gait_scores.get("feasible") is False:
+        print(f"aaubot walk: warning: the gait plan is infeasible: "
+              f"{gait_scores.get('infeasible_because')}", file=sys.stderr)
+    try:
+        robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
+    except ConfigError as exc:
+        if gait_scores and gait_scores.get("feasible") is False:
+            raise ConfigError(f"{exc} -- the {opts.gait!r} gait plan is infeasible "
+                              f"({gait_scores.get('infeasible_because')})") from None
+        raise
     controller = make_controller(opts.strategy, tree, reference.q_rad[0])
     supervisor = Supervisor(SupervisorConfig.from_dict(tree["control"]["supervisor"]))
     loop = ControlLoop(robot, controller, supervisor, reference)

@@ -59,3 +59,21 @@ def test_sweep_then_resume_after_interruption(tmp_path):
     ranking = list(csv.DictReader((tmp_path / "full" / "ranking.csv").open()))
     margins = [float(r["stability_margin_m"]) for r in ranking]
     assert margins == sorted(margins, reverse=True)
+
+
+def test_refinement_samples_around_the_best_parents():
+    from aaubot.gait.sweep import refine_values, violation
+
+    ok = {"worst_limit_excess_deg": 0.0, "worst_velocity_ratio": 0.5, "ik_ok": True,
+          "ground_ok": True, "feet_clear_ok": True}
+    assert violation(ok) == 0.0
+    assert violation({**ok, "worst_limit_excess_deg": 2.0}) == 2.0
+    assert violation({**ok, "worst_velocity_ratio": 1.5}) == 10.0
+    r = {"torso_x_m": (0.0, 1.0)}
+    rows = [{"id": i, "feasible": i == 7, "stability_margin_m": 0.01, "stability_index": 1,
+             "torso_x_m": 0.1 * i, **ok} for i in range(10)]
+    v = refine_values(r, rows, 400, seed=1, round_=3, rounds=3)["torso_x_m"]
+    # one feasible parent at 0.7; round 3: sigma = 0.25 * 0.5^2 = 0.0625.  400 samples: the
+    # mean's standard error is 0.003 (bounds +-0.01 = 3 sigma), the std's about 0.0022
+    assert 0.69 < np.mean(v) < 0.71 and 0.055 < np.std(v) < 0.07
+    assert np.array_equal(v, refine_values(r, rows, 400, seed=1, round_=3, rounds=3)["torso_x_m"])

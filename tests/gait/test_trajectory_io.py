@@ -70,3 +70,16 @@ def test_cli_plan_writes_csv_plots_and_json(tmp_path, capsys):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert "pelvis_yaw_deg = 40 is outside [0, 19] deg" in r.stderr
+
+
+def test_plan_gives_the_controller_a_trajectory_at_the_control_period():
+    from aaubot.gait.plan import plan
+
+    tr = plan("static-fast", steps=2)
+    assert tr.period_s == pytest.approx(1 / 250)  # seed 3.1: 250 Hz
+    names = [p.seed_name for p in tr.phases]
+    assert names[0].startswith("DSP") and names[-1].startswith("DSP")  # start and end standing
+    assert {"SSP-L", "SSP-R", "DSP-L", "DSP-R"} <= set(names)
+    qd = tr.qd_rad_s()
+    assert np.abs(qd[:5]).max() < 1e-9 and np.abs(qd[-5:]).max() < 1e-9  # at rest at both ends
+    assert tr.meta["scores"]["feasible"]

@@ -167,7 +167,8 @@ class GaitParameters:
                 f"max_time_fraction = {self.values['max_time_fraction']} must lie in "
                 f"({dsp:g}, 1): t3 must fall inside single support (eq. 6.8, t2 < t3 < t4; "
                 f"1 - ssp_fraction = {dsp:g})")
-        if self.values["torso_height_min_m"] > self.values["torso_height_max_m"]:
+        if (self.values["method"] != "preview"  # preview: one constant waist height (max)
+                and self.values["torso_height_min_m"] > self.values["torso_height_max_m"]):
             raise ConfigError(f"torso_height_min_m = {self.values['torso_height_min_m']} "
                               f"exceeds torso_height_max_m = {self.values['torso_height_max_m']}")
 

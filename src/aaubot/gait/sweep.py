@@ -86,15 +86,26 @@ def stage_sizes(candidates: int, refine: int) -> list[int]:
     return [first] + [n for n in per if n > 0]
 
 
+def violation(row: dict) -> float:
+    """How infeasible a candidate is (0 for feasible): limit excess in deg, velocity excess
+    as 10 deg per 50 % over, 5 for each failed reach/ground/clearance check."""
+    return (max(0.0, row["worst_limit_excess_deg"])
+            + 20.0 * max(0.0, row["worst_velocity_ratio"] - 1.0)
+            + 5.0 * (not row["ik_ok"]) + 5.0 * (not row["ground_ok"])
+            + 5.0 * (not row["feet_clear_ok"]))
+
+
 def refine_values(ranges: dict, rows: list[dict], n: int, seed: int, round_: int,
                   rounds: int) -> dict:
     """Refinement round ``round_``: Gaussian samples around the leading feasible candidates
-    of the earlier stages (ranked as in :func:`rank_key`), sigma = range * 0.25 * 0.5^(r-1),
-    clipped to the ranges; seeded by (seed, round).  Without a feasible parent, a fresh
-    Latin hypercube."""
+    of the earlier stages (ranked as in :func:`rank_key`; without a feasible one, the least
+    infeasible by :func:`violation`), sigma = range * 0.25 * 0.5^(r-1), clipped to the
+    ranges; seeded by (seed, round)."""
     rng = np.random.default_rng([seed, round_])
     names = sorted(ranges)
     parents = sorted([r for r in rows if r["feasible"]], key=rank_key)[:REFINE_PARENTS]
+    if not parents:  # no feasible one yet: start from the least infeasible
+        parents = sorted(rows, key=violation)[:REFINE_PARENTS]
     if not parents:
         return candidate_values(ranges, n, seed + 7919 * round_)
     pick = rng.integers(0, len(parents), n)

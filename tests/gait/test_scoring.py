@@ -94,3 +94,20 @@ def test_static_preset_is_feasible_with_the_seed_margin():
     s = g.summary()
     assert s["feasible"], s["infeasible_because"]
     assert s["stability_margin_m"] >= 0.0475
+
+
+def test_column_fk_equals_batch_kinematics(evaluator):
+    """The evaluator's column-wise FK against the kinematics module's BatchKinematics."""
+    from aaubot.kinematics.batch import BatchKinematics
+    from aaubot.kinematics.rotations import rpy_to_matrix
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-0.5, 0.5, (40, 19))
+    p = rng.normal(size=(40, 3))
+    R = rpy_to_matrix(*rng.uniform(-1, 1, (3, 40)))
+    com, link_com, link_rot = evaluator.fk(q, p, R, links=True)
+    st = BatchKinematics().evaluate(q, p, R)
+    # identical arithmetic up to the order of float64 operations
+    assert np.allclose(com, st.com_m, atol=1e-12)
+    assert np.allclose(link_com, st.link_com_m, atol=1e-12)
+    assert np.allclose(link_rot, st.link_rotation, atol=1e-12)

@@ -23,7 +23,7 @@ from aaubot.gait.task import TaskPlan, TaskSamples
 from aaubot.kinematics.batch import BatchKinematics
 from aaubot.kinematics.ik import IKStatus, InverseKinematics
 from aaubot.kinematics.rotations import rot_y
-from aaubot.kinematics.support import support_polygon
+from aaubot.kinematics.support import contacts_of_phase, convex_polygon
 from aaubot.kinematics.zmp import ground_wrench_from_links
 from aaubot.robot.description import default_description
 
@@ -50,7 +50,7 @@ class Evaluation:
     margin_m: np.ndarray  # (N, C) of the scored point
     gcom_margin_m: np.ndarray
     zmp_margin_m: np.ndarray
-    polygons: list  # [segment][candidate] -> (K, 2)
+    support_points: list  # [segment] -> (C, K, 2) contact points; hull = support polygon
     scored_point: str  # "gcom" | "zmp"
     lower_bound_m: float
     # per candidate
@@ -75,6 +75,10 @@ class Evaluation:
     @property
     def gcom_m(self) -> np.ndarray:
         return self.com_m[..., :2]
+
+    def polygon(self, segment: int, candidate: int = 0) -> np.ndarray:
+        """CCW support polygon (K, 2) of a segment for one candidate (seed 2.2)."""
+        return convex_polygon(self.support_points[segment][candidate])
 
     def reason(self, c: int, desc=None) -> str:
         """Why candidate c is infeasible ('' if it is feasible)."""
@@ -122,8 +126,9 @@ class Evaluator:
         self.vmax = self.desc.max_velocity_rad_s
 
     # --- per-sample kinematics --------------------------------------------------------------
-    def solve(self, s: TaskSamples):
-        """q (N, C, 19), IK status (N, C), link CoMs/rotations (N, C, L, ...)."""
+    def solve(self, s: TaskSamples, links: bool = True):
+        """q (N, C, 19), IK status (N, C), link CoMs (N, C, L, 3) and rotations
+        (N, C, L, 3, 3) (None unless ``links``), whole-body CoM (N, C, 3)."""
         N, C = s.shape
         flat = lambda a: a.reshape((N * C,) + a.shape[2:])  # noqa: E731
         res = self.ik.solve(flat(s.pelvis_position_m), flat(s.pelvis_rotation),
@@ -133,11 +138,54 @@ class Evaluator:
                             toes_rad=np.stack([flat(s.toe_rad["right"]),
                                                flat(s.toe_rad["left"])], axis=1),
                             check=False)
-        st = self.kin.evaluate(res.q_rad, flat(s.pelvis_position_m), flat(s.pelvis_rotation))
-        L = st.link_com_m.shape[1]
+        com, link_com, link_rot = self.fk(res.q_rad, flat(s.pelvis_position_m),
+                                          flat(s.pelvis_rotation), links)
+        L = len(self.kin.link_names)
         return (res.q_rad.reshape(N, C, -1), res.status.reshape(N, C),
-                st.link_com_m.reshape(N, C, L, 3), st.link_rotation.reshape(N, C, L, 3, 3),
-                st.com_m.reshape(N, C, 3))
+                None if link_com is None else link_com.reshape(N, C, L, 3),
+                None if link_rot is None else link_rot.reshape(N, C, L, 3, 3),
+                com.reshape(N, C, 3))
+
+    def fk(self, q_rad: np.ndarray, pelvis_position_m: np.ndarray, pelvis_rotation: np.ndarray,
+           links: bool = True):
+        """Whole-body CoM (M, 3) (eq. 2.1) and optionally every link's CoM (M, L, 3) and
+        rotation (M, L, 3, 3): the tree of :class:`~aaubot.kinematics.batch.BatchKinematics`
+        (same description, same formulas R_i = R_parent R_axis(sign theta_i),
+        p_i = p_parent + R_parent o_i, P_i = p_i + R_i b_i) with each elementary rotation
+        applied to the parent's columns instead of a 3x3 matrix product (~8x faster;
+        cross-checked in the tests)."""
+        kin = self.kin
+        M = len(q_rad)
+        n_links = len(kin.link_names)
+        cols: list = [None] * n_links
+        pos: list = [None] * n_links
+        Rp = np.asarray(pelvis_rotation, dtype=float)
+        cols[0] = (Rp[:, :, 0], Rp[:, :, 1], Rp[:, :, 2])
+        pos[0] = np.asarray(pelvis_position_m, dtype=float)
+        com = np.zeros((M, 3))
+        link_com = np.empty((M, n_links, 3)) if links else None
+        for k in range(n_links):
+            if k > 0:
+                par, spec, o = kin.parent[k], kin.axis[k], kin.origin[k]
+                c0, c1, c2 = cols[par]
+                pos[k] = pos[par] + o[0] * c0 + o[1] * c1 + o[2] * c2
+                a = spec.model_axis_sign * q_rad[:, spec.joint.index]
+                c, sn = np.cos(a)[:, None], np.sin(a)[:, None]
+                if spec.seed_axis == "x":
+                    cols[k] = (c0, c * c1 + sn * c2, c * c2 - sn * c1)
+                elif spec.seed_axis == "y":
+                    cols[k] = (c * c0 - sn * c2, c1, sn * c0 + c * c2)
+                else:
+                    cols[k] = (c * c0 + sn * c1, c * c1 - sn * c0, c2)
+            b = kin.com_local[k]
+            c0, c1, c2 = cols[k]
+            pk = pos[k] + b[0] * c0 + b[1] * c1 + b[2] * c2
+            com += kin.mass[k] * pk
+            if links:
+                link_com[:, k] = pk
+        com /= kin.mass.sum()
+        link_rot = np.stack([np.stack(c, axis=-1) for c in cols], axis=1) if links else None
+        return com, link_com, link_rot
 
     def zmp(self, time_s, link_com, link_rot) -> np.ndarray:
         """(N, C, 2) ZMP of eq. 2.7-2.8 (rotational terms) from sampled link motion."""
@@ -156,44 +204,29 @@ class Evaluator:
         return z.reshape(N, C, 2)
 
     # --- support polygons ---------------------------------------------------------------
-    def polygons(self, plan: TaskPlan, with_toes: bool) -> list[list[np.ndarray]]:
-        """[segment][candidate] CCW support polygon (K, 2), from the feet at mid-segment."""
-        out = []
-        cache: dict = {}
+    def support_points(self, plan: TaskPlan, with_toes: bool) -> list[np.ndarray]:
+        """[segment] -> (C, K, 2) ground contact points of the phase's feet (their convex hull
+        is the support polygon, seed 2.2), from the feet at mid-segment."""
         mids = np.array([0.5 * (sg.start_s + sg.end_s) for sg in plan.segments])
-        s_all = plan.sample(mids)
-        for i_seg, sg in enumerate(plan.segments):
-            s = _rows(s_all, i_seg)
-            row = []
-            for c in range(plan.n_candidates):
-                poses = {}
-                key = [sg.phase.value]
-                for side in ("right", "left"):
-                    p = s.sole_position_m[side][0, c]
-                    R = s.foot_rotation[side][0, c]
-                    poses[side] = (p, R)
-                    key += list(np.round(p, 9)) + list(np.round(R.ravel(), 9))
-                    key.append(round(float(s.toe_rad[side][0, c]), 9))
-                key = tuple(key)
-                if key not in cache:
-                    cache[key] = support_polygon(
-                        sg.phase, poses["right"], poses["left"],
-                        right_toe_rad=float(s.toe_rad["right"][0, c]),
-                        left_toe_rad=float(s.toe_rad["left"][0, c]),
-                        with_toes=with_toes, desc=self.desc)
-                row.append(cache[key])
-            out.append(row)
+        s = plan.sample(mids)
+        out = []
+        for i, sg in enumerate(plan.segments):
+            pts = [contact_points_batch(self.desc, contact, s.sole_position_m[side][i],
+                                        s.foot_rotation[side][i], s.toe_rad[side][i],
+                                        with_toes)
+                   for side, contact in contacts_of_phase(sg.phase).items()]
+            out.append(np.concatenate(pts, axis=1)[..., :2])
         return out
 
-    def margins(self, plan, polygons, phase_index, points) -> np.ndarray:
-        """(N, C) signed margin of points (N, C, 2) to their segment's polygon (eq. 6.2 for
-        counter-clockwise vertices, vectorised over samples and candidates)."""
-        N, C = points.shape[:2]
+    def margins(self, plan, points, phase_index, query) -> np.ndarray:
+        """(N, C) signed margin of query points (N, C, 2) to their segment's support polygon
+        (eq. 6.2-6.3, vectorised over samples and candidates); no ZMP (NaN) -> -inf."""
+        N, C = query.shape[:2]
         out = np.full((N, C), np.nan)
         for i in range(len(plan.segments)):
             m = phase_index == i
             if m.any():
-                out[m] = batch_margin(polygons[i], points[m])
+                out[m] = hull_margin(points[i], query[m])
         return np.where(np.isnan(out), -np.inf, out)
 
     # --- whole evaluation -----------------------------------------------------------------
@@ -218,9 +251,9 @@ class Evaluator:
         q, status, com, zmp, ground, gap = (cat(k) for k in ("q", "status", "com", "zmp",
                                                              "ground", "gap"))
         seg = plan.segment_of(t)
-        polys = self.polygons(plan, with_toes)
-        m_g = self.margins(plan, polys, seg, com[..., :2])
-        m_z = self.margins(plan, polys, seg, zmp) if want_zmp else np.full_like(m_g, np.nan)
+        pts = self.support_points(plan, with_toes)
+        m_g = self.margins(plan, pts, seg, com[..., :2])
+        m_z = self.margins(plan, pts, seg, zmp) if want_zmp else np.full_like(m_g, np.nan)
         margin = m_g if scored_point == "gcom" else m_z
         qd = np.gradient(q, t, axis=0)
         # joint limits (Table 5.3) and velocity limits (Table 5.2)
@@ -232,7 +265,7 @@ class Evaluator:
         reach = ~np.isin(status, [IKStatus.TOO_FAR, IKStatus.TOO_CLOSE, IKStatus.SINGULAR])
         return Evaluation(
             time_s=t, phase_index=seg, q_rad=q, qd_rad_s=qd, ik_status=status, com_m=com,
-            zmp_m=zmp, margin_m=margin, gcom_margin_m=m_g, zmp_margin_m=m_z, polygons=polys,
+            zmp_m=zmp, margin_m=margin, gcom_margin_m=m_g, zmp_margin_m=m_z, support_points=pts,
             scored_point=scored_point, lower_bound_m=lower_bound_m,
             ik_ok=reach.all(axis=0),
             joint_limits_ok=worst_excess <= LIMIT_TOLERANCE_RAD,
@@ -249,7 +282,7 @@ class Evaluator:
         )
 
     def _chunk(self, s: TaskSamples, t: np.ndarray, want_zmp: bool) -> dict:
-        q, status, link_com, link_rot, com = self.solve(s)
+        q, status, link_com, link_rot, com = self.solve(s, links=want_zmp)
         zmp = self.zmp(t, link_com, link_rot) if want_zmp else np.full(com.shape[:2] + (2,),
                                                                           np.nan)
         return {"q": q, "status": status, "com": com, "zmp": zmp,
@@ -278,6 +311,65 @@ class Evaluator:
                   (pl[..., 0] - heel <= pr[..., 0] + f.toe_length_m)
         gap = (pl[..., 1] - pr[..., 1]) - f.sole_width_m
         return np.where(overlap, gap, np.inf)
+
+
+def contact_points_batch(desc, contact: str, sole_m: np.ndarray, foot_rotation: np.ndarray,
+                         toe_rad: np.ndarray, with_toes: bool = True) -> np.ndarray:
+    """(C, K, 3) world contact points of one foot for C candidates, as
+    :func:`aaubot.kinematics.support.foot_contact_points`: ``flat`` = heel, toe-joint and
+    (with toes) toe-tip corners; ``toe`` = the toe plate; ``heel`` = the heel edge.  The
+    toe plate's rear corners are the sole's front corners (the toe joint), listed once."""
+    f = desc.foot
+    heel = f.toe_joint_m[0] - f.heel_x_m
+    y0 = f.sole_width_m / 2
+    R = np.asarray(foot_rotation, dtype=float)
+    p = np.asarray(sole_m, dtype=float)
+    sole_local = np.array([[-heel, -y0, 0.0], [-heel, y0, 0.0], [0.0, -y0, 0.0],
+                           [0.0, y0, 0.0]])
+    tip_local = np.array([[f.toe_length_m, -y0, 0.0], [f.toe_length_m, y0, 0.0]])
+    R_toe = R @ rot_y(np.asarray(toe_rad, dtype=float))
+    world = lambda Rm, pts: p[:, None, :] + np.einsum("cij,kj->cki", Rm, pts)  # noqa: E731
+    if contact == "flat":
+        parts = [world(R, sole_local)]
+        if with_toes:
+            parts.append(world(R_toe, tip_local))
+        return np.concatenate(parts, axis=1)
+    if contact == "toe":
+        return np.concatenate([world(R, sole_local[2:]), world(R_toe, tip_local)], axis=1)
+    if contact == "heel":
+        return world(R, sole_local[:2])
+    raise ValueError(f"contact must be 'flat', 'toe' or 'heel', not {contact!r}")
+
+
+def hull_margin(points_xy: np.ndarray, query_xy: np.ndarray, eps: float = 1e-12
+                ) -> np.ndarray:
+    """Signed margins (n, C) of query points (n, C, 2) to the convex hulls of C point sets
+    (C, K, 2), seed eq. 6.2-6.3, without building the hulls: a directed pair (i, j) is a
+    counter-clockwise hull edge when every point lies on or left of it; the margin is the
+    smallest signed distance d = (v x (q - x_i))_z / |v| over those edges (collinear
+    sub-edges give the same line).  Positive inside, negative outside."""
+    P = np.asarray(points_xy, dtype=float)
+    C, K = P.shape[:2]
+    i, j = np.nonzero(~np.eye(K, dtype=bool))
+    edge = P[:, j] - P[:, i]  # (C, E, 2)
+    length = np.linalg.norm(edge, axis=-1)
+    rel = P[:, None, :, :] - P[:, i][:, :, None, :]  # (C, E, K, 2)
+    cross = edge[..., None, 0] * rel[..., 1] - edge[..., None, 1] * rel[..., 0]
+    scale = np.maximum(length, 1e-300)[..., None]
+    valid = (length > 1e-9) & np.all(cross / scale >= -1e-9, axis=-1)  # (C, E)
+    # keep only the hull edges (a few per candidate), padded with inert ones
+    n_e = max(1, int(valid.sum(axis=1).max()))
+    order = np.argsort(~valid, axis=1, kind="stable")[:, :n_e]  # valid edges first
+    keep = np.take_along_axis(valid, order, axis=1)
+    start = np.take_along_axis(P[:, i], order[..., None], axis=1)  # (C, n_e, 2)
+    v = np.take_along_axis(edge, order[..., None], axis=1)
+    inv = np.where(keep, 1.0 / np.maximum(np.take_along_axis(length, order, axis=1), 1e-300),
+                   0.0)
+    q = np.asarray(query_xy, dtype=float)
+    relq = q[:, :, None, :] - start[None]  # (n, C, n_e, 2)
+    d = (v[None, ..., 0] * relq[..., 1] - v[None, ..., 1] * relq[..., 0]) * inv[None]
+    d = np.where(keep[None], d, np.inf)
+    return d.min(axis=-1)
 
 
 def batch_margin(polygons: list[np.ndarray], points: np.ndarray) -> np.ndarray:
@@ -327,4 +419,5 @@ def _columns(s: TaskSamples, cols: slice) -> TaskSamples:
         {k: v[:, cols] for k, v in s.ankle_m.items()})
 
 
-__all__ = ["Evaluation", "Evaluator", "FEET_CLEARANCE_M", "batch_margin"]
+__all__ = ["Evaluation", "Evaluator", "FEET_CLEARANCE_M", "batch_margin",
+           "contact_points_batch", "hull_margin"]

@@ -61,9 +61,9 @@ def plot_gait(planned, stem: str | Path) -> list[Path]:
     ax.grid(alpha=0.3)
     save(fig, "phases")
     # Fig. 6.7 GCoM/ZMP with the support polygon extent
-    polys = e.polygons
-    ext = np.array([[polys[i][0][:, 0].min(), polys[i][0][:, 0].max(),
-                     polys[i][0][:, 1].min(), polys[i][0][:, 1].max()] for i in e.phase_index])
+    polys = {i: e.polygon(i, 0) for i in sorted(set(e.phase_index.tolist()))}
+    ext = np.array([[polys[i][:, 0].min(), polys[i][:, 0].max(),
+                     polys[i][:, 1].min(), polys[i][:, 1].max()] for i in e.phase_index])
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for k, (ax, name) in enumerate(zip(axes, "xy", strict=True)):
         _band(ax, t, ext[:, 2 * k], ext[:, 2 * k + 1], "support polygon extent")
@@ -103,7 +103,7 @@ def plot_gait(planned, stem: str | Path) -> list[Path]:
     # Top view
     fig, ax = plt.subplots(figsize=(9, 4))
     for i in sorted(set(e.phase_index.tolist())):
-        P = polys[i][0]
+        P = polys[i]
         ax.fill(P[:, 0], P[:, 1], alpha=0.08, color="purple")
     ax.plot(e.com_m[:, 0, 0], e.com_m[:, 0, 1], color=TORSO, label="GCoM")
     if not np.all(np.isnan(e.zmp_m[:, 0, 0])):

@@ -247,7 +247,7 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
                    "waist_y": [Knot(0.0, zero, 0.0), Knot(t, zero, 0.0)]}
     probe = TaskPlan({**knots, **waist_const}, w.segments, n, "preview", geo)
     s0 = probe.sample(np.array([0.0]))
-    _, _, _, _, com0 = ev.solve(s0)
+    _, _, _, _, com0 = ev.solve(s0, links=False)
     z_c = float(np.mean(com0[0, :, 2]))
     gains = preview_gains(z_c, dt, params.preview_time_s, params.zmp_weight_ratio)
     com_ref = np.stack([preview_track(ref[a], gains)[0] for a in range(2)])  # (2, N, C)
@@ -266,7 +266,7 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
     for _ in range(CORRECTION_ITERATIONS):
         plan = make(waist)
         s = plan.sample(tk)
-        _, _, link_com, link_rot, com = ev.solve(s)
+        _, _, _, _, com = ev.solve(s, links=False)
         err = np.moveaxis(com[..., :2], -1, 0) - com_ref  # (2, N, C)
         waist = waist - err
     # Kajita 2003, second stage: multibody ZMP error through the preview controller again

@@ -208,6 +208,11 @@ class SerialStreamDriver(abc.ABC):
         self._thread.start()
         return self._thread
 
+    def request_stop(self) -> None:
+        """Ask the reader thread to end without waiting for it (see :meth:`stop`); lets a
+        server stop many drivers at once instead of one join after the other."""
+        self._stop_event.set()
+
     def stop(self) -> None:
         """End streaming (best effort) and close; safe in any state."""
         self._stop_event.set()

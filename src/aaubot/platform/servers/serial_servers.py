@@ -198,6 +198,8 @@ class FtsServer(_SerialServer):
         self.segment.write("fts", v)
 
     def close(self) -> None:
+        for d in self.drivers:  # all reader threads end together, then each port closes
+            d.request_stop()
         for d in self.drivers:
             d.stop()
 

@@ -28,7 +28,8 @@ WALK_DEFAULTS = {
     "fall_max_torso_tilt_deg": 40.0,  # torso z axis this far from vertical: fallen
     "settle_s": 0.0,  # extra standing time before the trajectory starts
     "log_rate_hz": 50.0,  # MCAP message rate (the summary uses every tick)
-    "video_fps": 25.0,
+    "video_fps": 20.0,
+    "video_speedup": 2.0,  # playback speed: sim seconds per video second
     "video_width": 640,
     "video_height": 480,
     "phase_window_s": 0.1,  # ticks this close to a true phase change are not scored

@@ -301,7 +301,8 @@ def run_walk(opts: WalkOptions) -> WalkResult:
     active_push: list = []
     fall = {"tick": None, "why": None}
     video = _VideoWriter.open(opts, w, robot) if (sim and opts.video and opts.out) else None
-    every_frame = max(1, int(round(1.0 / (float(w["video_fps"]) * reference.period_s))))
+    every_frame = max(1, int(round(float(w["video_speedup"])
+                                   / (float(w["video_fps"]) * reference.period_s))))
     bar = _progress(ticks, opts.progress)
     wall_hooks = [0.0]
 

@@ -1,7 +1,8 @@
 """The EPOS 70/10 object dictionary (maxon EDS) and the CANopen/EPOS constants we use.
 
 Objects, modes and codes from the EPOS firmware specification (maxon, April 2010;
-``/work/shared/reference/epos``) and ``PROTOCOLS.md``.  The EDS is loaded with
+``shared/reference/epos``) and ``PROTOCOLS.md``.  The maxon EDS ships with the package
+(``platform/can/data/maxon-70_10.eds``, a copy of ``shared/reference/epos``); it is loaded with
 ``canopen``'s importer; the shipped file declares object 0x201B (data recorder buffer) as a
 DOMAIN without ``DataType``/``AccessType``, which the importer rejects, so those two keys
 are filled in (DOMAIN 0x000F, rw) before import, and the motor current limits 0x6410.1/.2
@@ -21,7 +22,7 @@ from pathlib import Path
 import canopen
 
 EDS_ENV = "AAUBOT_EPOS_EDS"
-DEFAULT_EDS_PATH = Path("/work/shared/reference/epos/maxon-70_10.eds")
+DEFAULT_EDS_PATH = Path(__file__).resolve().parent / "data" / "maxon-70_10.eds"
 
 
 def eds_path() -> Path:

@@ -7,8 +7,8 @@ both sides alike:
    snapshots of the virtual robot (replayed, so the simulator's cost is not in it),
    ``--repeats`` times; p50 / p99 / max against the control period (4 ms; the seed allowed
    2.0 ms for its Simulink model, the goal is p99 <= 0.2 ms).  The minimum over repeats of
-   each percentile is reported as well: on a shared machine the other processes only ever
-   add time.
+   each percentile is reported as well, and the percentiles of every tick's median over the
+   repeats (the work a tick needs, without the random interruptions of a shared machine).
 2. **Closed-loop real-time factor**: simulated time / wall time of the full loop (read,
    control, write, step) against the bare simulator (step only, hold command) over the same
    number of ticks; the ratio is the controller's share of the simulation budget.
@@ -67,6 +67,7 @@ def tick_times(strategy: str, ticks: int, repeats: int) -> dict:
             t[k] = time.perf_counter() - t0
         per.append(t * 1e3)
     allt = np.concatenate(per)
+    med = np.median(np.array(per), axis=0)  # each tick's median over the repeats
     period_ms = float(tree["control"]["loop"]["period_s"]) * 1e3
     return {
         "strategy": strategy, "ticks": ticks, "repeats": repeats, "period_ms": period_ms,
@@ -74,6 +75,8 @@ def tick_times(strategy: str, ticks: int, repeats: int) -> dict:
         "max_ms": float(allt.max()),
         "best_repeat_p50_ms": float(min(np.percentile(t, 50) for t in per)),
         "best_repeat_p99_ms": float(min(np.percentile(t, 99) for t in per)),
+        "tick_median_p50_ms": float(np.percentile(med, 50)),
+        "tick_median_p99_ms": float(np.percentile(med, 99)),
         "p99_over_period": float(np.percentile(allt, 99)) / period_ms,
         "seed_budget_ms": 2.0, "goal_p99_ms": 0.2,
     }
@@ -126,8 +129,9 @@ def main() -> int:
     else:
         for r in out:
             print(f"strategy {r['strategy']}: tick p50 {r['p50_ms']:.3f} ms, p99 "
-                  f"{r['p99_ms']:.3f} ms (best repeat p50 {r['best_repeat_p50_ms']:.3f}, p99 "
-                  f"{r['best_repeat_p99_ms']:.3f}), max {r['max_ms']:.3f} ms of a "
+                  f"{r['p99_ms']:.3f} ms (per-tick median over repeats: p50 "
+                  f"{r['tick_median_p50_ms']:.3f}, p99 {r['tick_median_p99_ms']:.3f}), max "
+                  f"{r['max_ms']:.3f} ms of a "
                   f"{r['period_ms']:.0f} ms period; real-time factor closed loop "
                   f"{r['closed_loop_rtf']:.2f} vs bare simulator {r['bare_sim_rtf']:.2f} "
                   f"(x{r['closed_over_bare']:.2f})")

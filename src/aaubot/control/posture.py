@@ -143,16 +143,20 @@ class PostureController:
             T = self.period_s
             d = q_ref_rad - self._demand
             follow = np.abs(d) <= self._step_max  # within one period's travel: follow
-            v_brake = np.sign(d) * np.sqrt(2.0 * self._acc_max * np.abs(d))
-            v_goal = np.minimum(np.maximum(v_brake, -self._v_max), self._v_max)
-            dv = np.minimum(np.maximum(v_goal - self._demand_v, -self._acc_max * T),
-                            self._acc_max * T)
-            v_new = np.where(follow, qd_ref_rad_s, self._demand_v + dv)
-            step = np.where(follow, d, 0.5 * (self._demand_v + v_new) * T)
-            overshoot = ~follow & (np.abs(step) > np.abs(d))
-            step = np.where(overshoot, d, step)
-            self._demand += step
-            self._demand_v = np.where(overshoot, 0.0, v_new)
+            if follow.all():  # the usual case while walking: demand = reference
+                self._demand[:] = q_ref_rad
+                self._demand_v[:] = qd_ref_rad_s
+            else:
+                v_brake = np.sign(d) * np.sqrt(2.0 * self._acc_max * np.abs(d))
+                v_goal = np.minimum(np.maximum(v_brake, -self._v_max), self._v_max)
+                dv = np.minimum(np.maximum(v_goal - self._demand_v, -self._acc_max * T),
+                                self._acc_max * T)
+                v_new = np.where(follow, qd_ref_rad_s, self._demand_v + dv)
+                step = np.where(follow, d, 0.5 * (self._demand_v + v_new) * T)
+                overshoot = ~follow & (np.abs(step) > np.abs(d))
+                step = np.where(overshoot, d, step)
+                self._demand += step
+                self._demand_v = np.where(overshoot, 0.0, v_new)
             q = np.where(np.isfinite(q_meas_rad), q_meas_rad, self._demand)
             v = self._demand_v + self.config.velocity_loop_gain_per_s * (self._demand - q)
             velocity_rad_s[:] = v[MOTOR_JOINT]

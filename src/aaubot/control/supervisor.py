@@ -264,7 +264,7 @@ class Supervisor:
     def _limited(self, mode, position_rad, velocity_rad_s, current_a) -> CommandSet:
         """Layer 1 (and the current limit); hardware-cut motors off."""
         pos = np.minimum(np.maximum(position_rad, self.lower_motor), self.upper_motor)
-        if not np.array_equal(pos, position_rad):
+        if (pos != position_rad).any():
             self.clamped_ticks += 1
         cur = np.minimum(np.maximum(current_a, -self.current_limit_a), self.current_limit_a)
         m = np.array(mode, dtype=int)

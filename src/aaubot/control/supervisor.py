@@ -84,6 +84,7 @@ def _safe_state(value: str, key: str) -> SafeState:
 class SupervisorConfig:
     limit_margin_rad: float = 0.0
     following_error_qc: float = 2000.0
+    velocity_mode_window_qc: float = 8000.0
     potentiometer_tolerance_rad: float = np.radians(2.0)
     watchdog_ticks: int = 3
     actions: dict = field(default_factory=lambda: {
@@ -98,6 +99,7 @@ class SupervisorConfig:
         if int(d["watchdog_ticks"]) < 1:
             raise ConfigError("control.supervisor.watchdog_ticks must be >= 1")
         return cls(np.radians(float(d["limit_margin_deg"])), float(d["following_error_qc"]),
+                   float(d["velocity_mode_window_qc"]),
                    np.radians(float(d["potentiometer_tolerance_deg"])), int(d["watchdog_ticks"]),
                    {TripReason.NONFINITE_COMMAND: _safe_state(d["nonfinite_action"],
                                                               "nonfinite_action"),
@@ -187,16 +189,18 @@ class Supervisor:
         if last is None:
             return None
         q = snap.joint_position_rad[MOTOR_JOINT]
-        watched = (last.mode == int(AmplifierMode.POSITION)) | \
-            (last.mode == int(AmplifierMode.VELOCITY))
         err_qc = np.abs(last.position_rad - q) * self.qc_per_joint_rad  # NaN compares False
-        bad = watched & (err_qc > self.config.following_error_qc)
+        bad = ((last.mode == int(AmplifierMode.POSITION))
+               & (err_qc > self.config.following_error_qc)) | \
+            ((last.mode == int(AmplifierMode.VELOCITY))
+             & (err_qc > self.config.velocity_mode_window_qc))
         if not bad.any():
             return None
         k = int(np.flatnonzero(bad)[0])
-        return (f"{MOTORS_BY_INDEX[k].name}: {err_qc[k]:.0f} qc > window "
-                f"{self.config.following_error_qc:.0f} qc", tuple(int(i) for i in
-                                                                   np.flatnonzero(bad)))
+        window = self.config.velocity_mode_window_qc \
+            if last.mode[k] == int(AmplifierMode.VELOCITY) else self.config.following_error_qc
+        return (f"{MOTORS_BY_INDEX[k].name}: {err_qc[k]:.0f} qc > window {window:.0f} qc",
+                tuple(int(i) for i in np.flatnonzero(bad)))
 
     def _raise(self, snap: SensorSnapshot, reason: TripReason, detail: str,
                motors: tuple[int, ...] = ()) -> None:

@@ -1,7 +1,8 @@
 """The figures of one walk (``summary.json``), each defined once here.
 
 * ``steps_completed``: full steps whose touchdown (single -> double support in the plan)
-  was reached before a fall; the plan's first and last touchdowns end the start and stop
+  was reached before a fall and before the first supervisor trip (after a trip the robot
+  holds and no longer steps); the plan's first and last touchdowns end the start and stop
   half steps and are counted in ``details.touchdowns_completed`` only.
 * ``fell``: the fall criterion of :mod:`aaubot.walk.truth` (pelvis height, torso tilt).
 * ``distance_m``: forward travel of the midpoint of the two toe joints (ground truth).
@@ -62,6 +63,8 @@ def summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
     rows = _rows_until(log, fall_tick)
     td = reference.touchdown_ticks()
     last = log.n - 1 if fall_tick is None else fall_tick
+    if supervisor.log:
+        last = min(last, supervisor.log[0].tick - 1)
     touchdowns = int(np.count_nonzero(td <= last))
     steps_completed = max(0, min(touchdowns - 1, opts.steps))
     # the simulator's angles; without a simulator (platform backend) the encoders'

@@ -18,11 +18,12 @@ control loop sends one set-point per period.  Modes (:class:`PostureMode`):
 Dual-motor joints 3, 4, 5, 10, 11, 12 (Table 5.2) -- :class:`LoadSharing`:
 
 * ``MASTER_SLAVE`` (default, K3): motor 1 runs the joint's loop; motor 2 runs in current mode
-  and gets motor 1's measured current through a first-order low-pass
-  ``i_2 <- i_2 + (h / (tau + h)) (i_1 - i_2)``.  In steady state both carry half the load
+  and gets motor 1's measured current, optionally through a first-order low-pass
+  ``i_2 <- i_2 + (h / (tau + h)) (i_1 - i_2)`` (default tau = 0: the last measurement).  In steady state both carry half the load
   (the seed's goal: "distribute the torque of a joint evenly amongst two DC motors"); only
   one integrator exists, so the two loops cannot fight over an encoder bias or belt slack
-  (the seed's Fig. 7.14 problem); the low-pass keeps the 1 ms PID chatter off motor 2.
+  (the seed's Fig. 7.14 problem); a low-pass can keep the 1 ms PID chatter of the position
+  modes off motor 2.
 * ``BOTH_POSITION`` -- both motors in the joint's loop with the same target (Fig. 7.14).
 * ``SINGLE_MOTOR`` -- motor 2 disabled (the seed's approach 3).
 
@@ -82,7 +83,7 @@ def _enum(cls, value: str, key: str):
 class PostureConfig:
     mode: PostureMode = PostureMode.POSITION
     sharing: LoadSharingMethod = LoadSharingMethod.MASTER_SLAVE
-    slave_filter_time_constant_s: float = 0.008
+    slave_filter_time_constant_s: float = 0.0
     velocity_loop_gain_per_s: float = 20.0  # VELOCITY cascade outer gain k_p
     demand_velocity_fraction: float = 0.5  # demand rate limit: this x Table 5.2 (VELOCITY)
     demand_acceleration_rad_s2: float = 10.0  # demand acceleration limit (VELOCITY)

@@ -328,7 +328,8 @@ def run_walk(opts: WalkOptions) -> WalkResult:
                 log.zmp_est[i] = d.zmp.zmp_m
             log.phase_obs[i] = d.phase.value
             log.torso_offset[i] = d.torso_offset_rad
-        meter.update(snap.motor_current_a)
+        if not supervisor.tripped:  # the safe state turns the second motors off by design
+            meter.update(snap.motor_current_a)
         stop = False
         if truth is not None:
             ts = truth.sample()  # state after this tick's step

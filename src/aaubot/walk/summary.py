@@ -20,7 +20,8 @@
   RMS [x, y], ticks where both exist.
 * ``phase_observer_accuracy``: fraction of ticks where the observer (eq. 7.42) names the
   true phase, leaving out the ticks within ``walk.phase_window_s`` of a true phase change.
-* ``dual_motor_max_imbalance``: :class:`aaubot.control.posture.ImbalanceMeter`.
+* ``dual_motor_max_imbalance``: :class:`aaubot.control.posture.ImbalanceMeter`, until the
+  first supervisor trip (the safe state switches the second motors off).
 * ``real_time_factor``: simulated time / wall time of the whole closed-loop run.
 """
 

@@ -19,7 +19,8 @@ Dual-motor joints 3, 4, 5, 10, 11, 12 (Table 5.2) -- :class:`LoadSharing`:
 
 * ``MASTER_SLAVE`` (default, K3): motor 1 runs the joint's loop; motor 2 runs in current mode
   and gets motor 1's measured current, optionally through a first-order low-pass
-  ``i_2 <- i_2 + (h / (tau + h)) (i_1 - i_2)`` (default tau = 0: the last measurement).  In steady state both carry half the load
+  ``i_2 <- i_2 + (h / (tau + h)) (i_1 - i_2)`` (default tau = 0: the last measurement).
+  In steady state both carry half the load
   (the seed's goal: "distribute the torque of a joint evenly amongst two DC motors"); only
   one integrator exists, so the two loops cannot fight over an encoder bias or belt slack
   (the seed's Fig. 7.14 problem); a low-pass can keep the 1 ms PID chatter of the position

@@ -383,8 +383,8 @@ def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = Tru
         "transport": "in-process simulated buses (bit-timed)" if transport == "inprocess"
         else "hub process on 127.0.0.1 TCP (bit-timed buses + emulators), driver here",
         "delivery_latency_p99_ms": ipc_latency,
-        "notes": ["fts_amplifiers and imu: serial devices not emulated yet "
-                  "(aaubot.platform.can.selftest.register_selftest_extension)",
+        "notes": ["fts_amplifiers and imu: the serial devices' streams over pseudo-terminals "
+                  "for the same seconds, in real time (aaubot.platform.serial.selftest_ext)",
                   "a sample is lost when an amplifier's TxPDOs of a cycle are not in "
                   "between that cycle's SYNC and the read deadline"],
     }

@@ -187,7 +187,11 @@ def _fts_throughput(args: argparse.Namespace) -> int:
 
 
 def register_serial(groups: dict[str, argparse._SubParsersAction]) -> None:
+    from aaubot.platform.can.selftest import register_selftest_extension
     from aaubot.platform.commands import decode_subparsers
+    from aaubot.platform.serial.selftest_ext import serial_selftest
+
+    register_selftest_extension("serial", serial_selftest)  # FTS + IMU in `selftest`
 
     platform = groups["platform"]
     decode = decode_subparsers(groups)

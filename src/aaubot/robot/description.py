@@ -23,7 +23,7 @@ Model frame conventions
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from functools import cache
 
@@ -288,7 +288,7 @@ class RobotDescription:
     toe_spring_stiffness_nm_per_rad: float
     toe_spring_damping_nms_per_rad: float
     name: str = "aaubot1"
-    sources: dict[str, str] = field(default_factory=dict)
+    sources: tuple[tuple[str, str], ...] = ()  # (what, seed table); a tuple keeps it hashable
 
     def __post_init__(self) -> None:
         if tuple(j.joint for j in self.joints) != tuple(Joint):
@@ -512,8 +512,8 @@ def default_description() -> RobotDescription:
         # The seed gives no toe spring constant (eq. 5.17 only names it); D8.
         toe_spring_stiffness_nm_per_rad=50.0,
         toe_spring_damping_nms_per_rad=1.0,
-        sources={"limits": "Table 5.3", "velocity": "Table 5.2", "gear": "Table 5.2",
-                 "motors": "Table 5.1", "mass": "Table C.2", "vectors": "Table 5.4, C.3"},
+        sources=(("limits", "Table 5.3"), ("velocity", "Table 5.2"), ("gear", "Table 5.2"),
+                 ("motors", "Table 5.1"), ("mass", "Table C.2"), ("vectors", "Table 5.4, C.3")),
     )
 
 

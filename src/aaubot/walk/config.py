@@ -119,10 +119,7 @@ def sim_config(tree: dict):
             inertial = replace(lk.inertial, mass_kg=lk.inertial.mass_kg * f,
                                inertia_kg_m2=tuple(v * f for v in lk.inertial.inertia_kg_m2))
             links.append(replace(lk, inertial=inertial))
-        # The model-file generators cache on the description, which must then hash: its
-        # ``sources`` dict is carried as a tuple of items (reported to the sim's owners).
-        desc = replace(desc, links=tuple(links), toe_spring_stiffness_nm_per_rad=k_toe,
-                       sources=tuple(sorted(desc.sources.items())))
+        desc = replace(desc, links=tuple(links), toe_spring_stiffness_nm_per_rad=k_toe)
         return cfg, desc
     return cfg, None
 

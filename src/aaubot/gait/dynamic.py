@@ -23,7 +23,7 @@ import numpy as np
 
 from aaubot.gait.geometry import GaitGeometry, StepFrame, default_geometry
 from aaubot.gait.params import GaitParameters
-from aaubot.gait.static import DEG, StepWriter, Values, _arms, _phase
+from aaubot.gait.static import DEG, StepWriter, Values, _phase, _upper_body_knots
 from aaubot.gait.task import Segment, TaskPlan
 
 
@@ -125,21 +125,7 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         w.add("waist_z", t4, v.torso_height_min_m + zero, 0.0)
         # --- pelvis yaw (F.7-F.8), torso roll and pelvis roll as the static gait's (G5)
         yaw = v.pelvis_yaw_deg * DEG
-        w.add("pelvis_yaw", t1, frame.yaw(zero if kind == "start" else -yaw), 0.0)
-        w.add("pelvis_yaw", t4, frame.yaw(zero if kind == "stop" else yaw), 0.0)
-        r = v.torso_roll_deg * DEG
-        w.add("torso_roll", t1, zero, 0.0)
-        w.add("torso_roll", t3, frame.roll(-r), 0.0)
-        w.add("torso_roll", t4, zero, 0.0)
-        hike = v.pelvis_roll_deg * DEG
-        w.add("pelvis_roll", t1, zero, 0.0)
-        w.add("pelvis_roll", t2, zero, 0.0)
-        w.add("pelvis_roll", t3, frame.roll(-hike), 0.0)
-        w.add("pelvis_roll", t4, zero, 0.0)
-        for c, val in const.items():
-            w.add(c, t1, val, 0.0)
-            w.add(c, t4, val, 0.0)
-        _arms(v, frame, t1, t4, w, kind == "start", kind == "stop")
+        _upper_body_knots(v, frame, kind, (t1, t2, t3, t4), w, zero, const)
         w.segments.append(Segment(t1, t2, _phase("DSP", swing, toe=roll),
                                   rolling=swing if roll else None))
         w.segments.append(Segment(t2, t4, _phase("SSP", stance)))

@@ -35,7 +35,7 @@ from scipy.linalg import solve_discrete_are
 from aaubot.gait.geometry import GaitGeometry, default_geometry
 from aaubot.gait.params import GaitParameters
 from aaubot.gait.splines import Knot
-from aaubot.gait.static import DEG, StepWriter, Values, _arms, _phase
+from aaubot.gait.static import DEG, StepWriter, Values, _phase, _upper_body_knots
 from aaubot.gait.task import Segment, TaskPlan
 from aaubot.robot.description import GRAVITY_M_S2
 
@@ -190,22 +190,7 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
             w.add(f"{side}_foot_pitch", t4, zero, 0.0)
         w.add(f"{sw}_foot_pitch", t2, zero, 0.0)
         w.add(f"{sw}_foot_pitch", t3, v.swing_pitch_deg * DEG + zero, 0.0)
-        yaw = v.pelvis_yaw_deg * DEG
-        w.add("pelvis_yaw", t1, frame.yaw(zero if kind == "start" else -yaw), 0.0)
-        w.add("pelvis_yaw", t4, frame.yaw(zero if kind == "stop" else yaw), 0.0)
-        r = v.torso_roll_deg * DEG
-        w.add("torso_roll", t1, zero, 0.0)
-        w.add("torso_roll", t3, frame.roll(-r), 0.0)
-        w.add("torso_roll", t4, zero, 0.0)
-        hike = v.pelvis_roll_deg * DEG
-        w.add("pelvis_roll", t1, zero, 0.0)
-        w.add("pelvis_roll", t2, zero, 0.0)
-        w.add("pelvis_roll", t3, frame.roll(-hike), 0.0)
-        w.add("pelvis_roll", t4, zero, 0.0)
-        for c, val in const.items():
-            w.add(c, t1, val, 0.0)
-            w.add(c, t4, val, 0.0)
-        _arms(v, frame, t1, t4, w, kind == "start", kind == "stop")
+        _upper_body_knots(v, frame, kind, (t1, t2, t3, t4), w, zero, const)
         w.segments.append(Segment(t1, t2, _phase("DSP", swing)))
         w.segments.append(Segment(t2, t4, _phase("SSP", stance)))
         # ZMP reference: to the stance foot centre during DSP, there through SSP

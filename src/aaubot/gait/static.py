@@ -103,6 +103,30 @@ def _arms(v: Values, frame: StepFrame, t1: float, t4: float, w: StepWriter,
     w.add(f"{frame.stance}_arm", t4, off - a1, 0.0)
 
 
+def _upper_body_knots(v: Values, frame: StepFrame, kind: str, times: tuple, w: StepWriter,
+                      zero, const: dict) -> None:
+    """Pelvis yaw (F.7-F.8), torso roll and pelvis roll toward the stance foot at t3, the
+    constant channels and the arms, for one step of the dynamic gaits (seed App. F and the
+    preview-control gait share them; the static gait's torso roll differs, G5)."""
+    t1, t2, t3, t4 = times
+    yaw = v.pelvis_yaw_deg * DEG
+    w.add("pelvis_yaw", t1, frame.yaw(zero if kind == "start" else -yaw), 0.0)
+    w.add("pelvis_yaw", t4, frame.yaw(zero if kind == "stop" else yaw), 0.0)
+    r = v.torso_roll_deg * DEG
+    w.add("torso_roll", t1, zero, 0.0)
+    w.add("torso_roll", t3, frame.roll(-r), 0.0)
+    w.add("torso_roll", t4, zero, 0.0)
+    hike = v.pelvis_roll_deg * DEG
+    w.add("pelvis_roll", t1, zero, 0.0)
+    w.add("pelvis_roll", t2, zero, 0.0)
+    w.add("pelvis_roll", t3, frame.roll(-hike), 0.0)
+    w.add("pelvis_roll", t4, zero, 0.0)
+    for c, val in const.items():
+        w.add(c, t1, val, 0.0)
+        w.add(c, t4, val, 0.0)
+    _arms(v, frame, t1, t4, w, kind == "start", kind == "stop")
+
+
 def build_static(params: GaitParameters, steps: int = 2, batch: dict | None = None,
                  geo: GaitGeometry | None = None) -> TaskPlan:
     """The static-gait task plan: hold, start half step, ``steps`` full steps (left foot

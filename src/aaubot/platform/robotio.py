@@ -122,6 +122,11 @@ class ShmRobotIO(RobotIO):
         self.step_timeout_s = step_timeout_s
         flags = segment.read("flags")
         self.mode = AmplifierMode(int(flags["mode"]))
+        from aaubot.platform.can.plan import PdoPlan
+
+        plan = PdoPlan(self.mode)
+        self.position_mode = plan.position_mode
+        self.accepted_modes = plan.accepted_modes
         self.lockstep = bool(flags["lockstep"])
         self._ring = CommandRingWriter(segment)
         self._ring.heartbeat()  # attach: the CAN server starts lockstep cycles now
@@ -176,19 +181,26 @@ class ShmRobotIO(RobotIO):
         return snap
 
     def write(self, command: CommandSet) -> None:
-        """Queue ``command`` for the drivers' current cycle.  The platform runs one command
-        mode for every amplifier (the PDO plan, seed Tables J.1-J.3); a set that is not all
-        in that mode, or all DISABLED (= amplifiers off), is refused."""
+        """Queue ``command`` for the drivers' current cycle.  Each motor has its own mode
+        (the mode byte of the control frame, P1): VELOCITY (J.1), the platform's position
+        mode (J.2: POSITION, or PROFILE_POSITION when the platform was started in it),
+        CURRENT (J.3), DISABLED (all DISABLED = amplifiers off; a single one runs 0 mA, P2).
+        Any other mode is refused, naming the motor."""
         if self._closed:
             raise DeviceError("ShmRobotIO is closed")
         modes = np.asarray(command.mode).astype(int)
-        disabled = int(AmplifierMode.DISABLED)
-        if not (np.all(modes == int(self.mode)) or np.all(modes == disabled)):
-            bad = int(np.flatnonzero(modes != int(self.mode))[0])
+        accepted = np.array(sorted(int(m) for m in self.accepted_modes))
+        bad = np.flatnonzero(~np.isin(modes, accepted))
+        if bad.size:
+            k = int(bad[0])
+            try:
+                name = AmplifierMode(int(modes[k])).name
+            except ValueError:
+                name = str(int(modes[k]))
             raise ConfigError(
-                f"motor {MOTORS_BY_INDEX[bad].name}: mode {AmplifierMode(modes[bad]).name} "
-                f"but the platform runs every amplifier in {self.mode.name} (its PDO plan, "
-                "seed Tables J.1-J.3); all motors must share it, or all be DISABLED")
+                f"motor {MOTORS_BY_INDEX[k].name}: mode {name} is not mapped on this "
+                f"platform (its amplifiers take {sorted(m.name for m in self.accepted_modes)}"
+                f"; the J.2 frames carry {self.position_mode.name})")
         self._ring.push(command, self._last_cycle)
 
     def step(self) -> None:
@@ -215,6 +227,8 @@ class PlatformConfig:
 
     name: str | None = None  # shared-memory name; default aaubot-<pid>
     period_s: float = 0.004  # seed 250 Hz
+    # the position mode the J.2 frames carry (POSITION or PROFILE_POSITION) and the mode the
+    # bus budget starts from; commands set each motor's mode (P1)
     mode: AmplifierMode = AmplifierMode.POSITION
     plan: str = "seed"  # TxPDO plan preset
     lockstep: bool = True  # emulation: the controller's command gates every cycle
@@ -226,6 +240,12 @@ class PlatformConfig:
     # emulation: "inprocess" = CAN server inside the emulation process on python-can
     # virtual buses (M4); "hub" = CAN server in its own process on the loopback CAN hub
     can_transport: str = "hub"
+    # the emulated robot (aaubot.platform.servers.simspec.SimSpec: the run's SimConfig,
+    # description, floor friction); None: SimConfig(period_s, seed)
+    sim: object | None = None
+    # the amplifiers' SDO commissioning (aaubot.platform.can.commissioning.Commissioning);
+    # None: from ``sim``'s amplifier config if given, else seed Table 7.1 / V2 / 2000 qc
+    commissioning: object | None = None
 
     def __post_init__(self) -> None:
         if self.can_transport not in CAN_TRANSPORTS:

@@ -212,9 +212,13 @@ def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
         if not emulate:
             raise ConfigError("--backend platform needs --emulate here: there is no robot "
                               "hardware on this machine")
+        from aaubot.platform.servers.simspec import SimSpec
+
+        sim, desc = sim_config(tree)  # the emulated robot is the one the sim backend runs
         cfg = PlatformConfig(period_s=float(tree["control"]["loop"]["period_s"]),
                              seed=int(tree["sim"]["seed"]),
-                             q0_deg=tuple(float(v) for v in np.degrees(q0)))
+                             q0_deg=tuple(float(v) for v in np.degrees(q0)),
+                             sim=SimSpec(sim, desc, float(tree["sim"]["floor_friction"])))
         try:
             io, handle = open_platform(emulate=True, config=cfg)
         except ImportError as exc:

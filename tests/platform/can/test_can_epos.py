@@ -53,11 +53,25 @@ def test_driver_configures_by_sdo_on_virtual_bus(virtual_bus1):
         assert e.mode is AmplifierMode.POSITION
         assert e._stored(int(Obj.MAX_FOLLOWING_ERROR)) == 1234
         assert (e.gains.kp, e.gains.ki, e.gains.kd) == (100, 10, 200)  # seed Table 7.1
-        # RxPDO1 listens to the joint's command frame, mapping ends with 0x2062 (32 bit)
-        frame = plan.command_frame_of(m.joint)
-        assert e._stored(0x1400, 1) & 0x7FF == frame.cob_id
-        n = e._stored(0x1600, 0)
-        assert e._stored(0x1600, n) == (0x2062 << 16) | 32
+        assert (e.velocity_gains.kp_ma_per_rad_s, e.velocity_gains.ki_ma_per_rad) == (20, 500)
+        # RxPDO 1, 2, 3 listen to the joint's J.1, J.2, J.3 frames and end with the mode's
+        # setting value (0x206B, 0x2062: 32 bit; 0x2030: 16 bit); RxPDO 4 = control word +
+        # this amplifier's mode byte 0x6060 (P1)
+        for number, family, obj, bits in ((1, AmplifierMode.VELOCITY, 0x206B, 32),
+                                           (2, AmplifierMode.POSITION, 0x2062, 32),
+                                           (3, AmplifierMode.CURRENT, 0x2030, 16)):
+            frame = plan.command_frame_of(m.joint, family)
+            assert e._stored(0x1400 + number - 1, 1) & 0x7FF == frame.cob_id
+            n = e._stored(0x1600 + number - 1, 0)
+            assert e._stored(0x1600 + number - 1, n) == (obj << 16) | bits
+            skipped = sum(e._stored(0x1600 + number - 1, k) & 0xFF for k in range(1, n)) // 8
+            assert skipped == frame.offset_of(m.joint)  # fillers = the bytes before (C3)
+        assert e._stored(0x1403, 1) & 0x7FF == 0x501
+        n = e._stored(0x1603, 0)
+        assert e._stored(0x1603, 1) == (0x6040 << 16) | 16
+        assert e._stored(0x1603, n) == (0x6060 << 16) | 8
+        mapped = sum(e._stored(0x1603, k) & 0xFF for k in range(1, n + 1)) // 8
+        assert mapped == PdoPlan.mode_byte_offset(m) + 1
         # TxPDO1/2 enabled, synchronous every SYNC; TxPDO3 disabled (plan "all")
         assert e._stored(0x1800, 2) == 1 and not e._stored(0x1800, 1) & (1 << 31)
         assert e._stored(0x1802, 1) & (1 << 31)

@@ -8,7 +8,7 @@ import pytest
 from aaubot.platform.can.plan import BUSES, COB_CONTROLWORD, Measurement, PdoPlan, TxPdo
 from aaubot.platform.can.simbus import CanScheduler, SimCanEndpoint, SimulatedCanBus
 from aaubot.platform.can.timing import frame_bits
-from aaubot.robot.joints import ACTUATED, DUAL_MOTOR
+from aaubot.robot.joints import ACTUATED, DUAL_MOTOR, Joint
 from aaubot.robot.wiring import MOTORS_BY_INDEX, motors_of_joint
 from aaubot.robotio.interface import AmplifierMode
 
@@ -106,26 +106,66 @@ def test_table_j_frame_ids_and_lengths():
 
 def test_rx_mapping_offsets_and_dual_joints_share_bytes():
     plan = PdoPlan(AmplifierMode.CURRENT)
+    families = (AmplifierMode.VELOCITY, AmplifierMode.POSITION, AmplifierMode.CURRENT)
     for m in MOTORS_BY_INDEX:
-        rx1, rx2 = plan.rx_mappings(m)
-        frame = plan.command_frame_of(m.joint)
-        assert rx1.cob_id == frame.cob_id
-        # fillers occupy exactly the bytes before this joint's slot (deviation C3)
-        assert sum(bits for _, _, bits in rx1.entries[:-1]) // 8 == frame.offset_of(m.joint)
-        assert rx2.cob_id == COB_CONTROLWORD
+        *slots, control = plan.rx_mappings(m)
+        assert [p.number for p in (*slots, control)] == [1, 2, 3, 4]
+        for rx, family in zip(slots, families, strict=True):
+            frame = plan.command_frame_of(m.joint, family)
+            assert rx.cob_id == frame.cob_id
+            # fillers occupy exactly the bytes before this joint's slot (deviation C3)
+            assert sum(bits for _, _, bits in rx.entries[:-1]) // 8 == frame.offset_of(m.joint)
+        # control word, then fillers up to this amplifier's mode byte 0x6060 (P1)
+        assert control.cob_id == COB_CONTROLWORD
+        assert control.entries[0] == (0x6040, 0, 16) and control.entries[-1] == (0x6060, 0, 8)
+        assert control.dlc == PdoPlan.mode_byte_offset(m) + 1 <= PdoPlan.controlword_dlc(
+            m.can_bus)
+    offsets = {}
+    for m in MOTORS_BY_INDEX:  # every amplifier of a bus has its own mode byte
+        offsets.setdefault(m.can_bus, set()).add(PdoPlan.mode_byte_offset(m))
+    assert all(o == set(range(2, 2 + len(o))) for o in offsets.values())
     for j in DUAL_MOTOR:
         a, b = motors_of_joint(j)
-        assert plan.rx_mappings(a) == plan.rx_mappings(b)
+        assert plan.rx_mappings(a)[:3] == plan.rx_mappings(b)[:3]
+
+
+def test_mixed_plan_sends_the_frames_of_each_family_in_use():
+    # strategy B's default: masters velocity, slaves of the dual joints and the torso
+    # joints 16, 17 in current mode
+    modes = [AmplifierMode.CURRENT if m.unit == 2 or m.joint in (Joint.WAIST_ROLL,
+                                                                 Joint.WAIST_PITCH)
+             else AmplifierMode.VELOCITY for m in MOTORS_BY_INDEX]
+    plan = PdoPlan(tuple(modes))
+    assert plan.uniform_mode is None and plan.position_mode is AmplifierMode.POSITION
+    ids = [f.cob_id for f in plan.command_frames]
+    # J.1: every frame with a velocity joint (0x20A carries only waist pitch: current)
+    assert [i for i in ids if i < 0x300] == list(range(0x201, 0x20A))
+    # J.3: every frame has a current joint (the slaves of 3, 4, 5, 10, 11, 12; 16, 17),
+    # one per bus
+    assert [i for i in ids if i >= 0x400] == [0x401, 0x402, 0x403, 0x404, 0x405]
+    vel = PdoPlan(AmplifierMode.VELOCITY)
+    mixed = {b.bus: b for b in plan.budget(250.0)}
+    base = {b.bus: b for b in vel.budget(250.0)}
+    for bus in BUSES:  # one current frame more per bus; bus 1 drops 0x20A (waist pitch)
+        assert mixed[bus].frames_per_cycle - base[bus].frames_per_cycle == (
+            0 if bus == 1 else 1)
+    # at run time the supervisor's hold switches to J.2 only
+    hold = plan.command_frames_for(AmplifierMode.POSITION)
+    assert [f.cob_id for f in hold] == list(range(0x301, 0x30B))
+    with pytest.raises(ValueError, match="J.2"):
+        PdoPlan((AmplifierMode.POSITION,) * 22 + (AmplifierMode.PROFILE_POSITION,))
 
 
 def test_budget_counts_and_presets():
     seed = PdoPlan.preset("seed")
     b = {x.bus: x for x in seed.budget(250.0)}
-    # bus 2: SYNC + 5 amplifiers x 3 TxPDOs + 2 position frames + 1 control word
+    # bus 2: SYNC + 5 amplifiers x 3 TxPDOs + 2 position frames + 1 control frame of
+    # 2 + 5 bytes (control word + five mode bytes, P1); worst-case bits from C1's stuffing
+    # floor((34 + 8n - 1) / 4) + 13 trailing bits: 0 -> 55, 7 -> 125, 8 -> 135
     assert b[2].frames_per_cycle == 1 + 15 + 2 + 1
-    assert b[2].bits_per_cycle_worst == 55 + 15 * 135 + 2 * 135 + 75
+    assert b[2].bits_per_cycle_worst == 55 + 15 * 135 + 2 * 135 + 125
     assert b[1].frames_per_cycle == 1 + 9 + 2 + 1  # bus 1: 3 waist amplifiers
-    assert seed.max_rate_hz() == pytest.approx(1e6 / 2425, rel=1e-12)
+    assert seed.max_rate_hz() == pytest.approx(1e6 / 2475, rel=1e-12)
     all_ = PdoPlan.preset("all")
     assert all_.measurements == frozenset(Measurement)  # nothing switched off
     assert all_.max_rate_hz() > 500.0 > seed.max_rate_hz()

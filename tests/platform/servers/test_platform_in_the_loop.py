@@ -61,11 +61,14 @@ def runs(request, reference):
     ref, ref_final = reference
     io, handle = open_platform(True, PlatformConfig(seed=0, can_transport=request.param))
     try:
-        with pytest.raises(ConfigError, match="all motors must share it"):
+        # modes are per motor (P1), but J.2 carries position mode here: profile position
+        # (0x607A) is not mapped, and the write names the motor
+        with pytest.raises(ConfigError, match="right_hip_roll_1: mode PROFILE_POSITION is "
+                                              "not mapped"):
             bad = position_command(np.zeros(19), AmplifierMode.POSITION)
-            io.write(CommandSet(np.where(np.arange(23) == 3, int(AmplifierMode.CURRENT),
-                                         bad.mode), bad.position_rad, bad.velocity_rad_s,
-                                bad.current_a))
+            io.write(CommandSet(np.where(np.arange(23) == 3,
+                                         int(AmplifierMode.PROFILE_POSITION), bad.mode),
+                                bad.position_rad, bad.velocity_rad_s, bad.current_a))
         amps = []
         plat = _run(io, CYCLES, lambda k: amps.append(handle.segment.read("fts").copy()))
         # the emulation publishes its ground truth just after the SYNC it answered: give

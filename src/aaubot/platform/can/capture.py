@@ -358,9 +358,10 @@ class FrameInterpreter:
             rec["setpoints"] = list(struct.unpack_from(fmt, data))
         elif cid == COB_CONTROLWORD:
             rec["kind"] = "controlword"
-            if len(data) != 2:
-                return rec, "control word frame must have 2 bytes"
-            rec["controlword"] = f"0x{struct.unpack('<H', data)[0]:04X}"
+            if not 2 <= len(data) <= 7:  # control word + one mode byte per amplifier (P1)
+                return rec, "control word frame must have 2 to 7 bytes"
+            rec["controlword"] = f"0x{struct.unpack_from('<H', data)[0]:04X}"
+            rec["modes"] = list(struct.unpack_from(f"<{len(data) - 2}b", data, 2))
         elif base in (0x580, 0x600) and node in self.nodes:
             rec.update(kind="sdo_response" if base == 0x580 else "sdo_request", node=node)
             if len(data) != 8:

@@ -45,7 +45,7 @@ import numpy as np
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from aaubot.errors import DeviceError
-from aaubot.platform.can.epos_emulator import PositionRegulatorGains
+from aaubot.platform.can.epos_emulator import PositionRegulatorGains, VelocityRegulatorGains
 from aaubot.platform.can.od import (
     COB_EMCY_BASE,
     COB_HEARTBEAT,
@@ -60,9 +60,19 @@ from aaubot.platform.can.od import (
     Obj,
     load_object_dictionary,
 )
-from aaubot.platform.can.plan import BUSES, COB_CONTROLWORD, PdoPlan, TxPdo
+from aaubot.platform.can.plan import (
+    BUSES,
+    COB_CONTROLWORD,
+    FAMILIES,
+    PdoPlan,
+    TxPdo,
+    family_frames,
+    family_of,
+    normalise_modes,
+    wire_mode,
+)
 from aaubot.platform.can.simbus import SimCanEndpoint
-from aaubot.platform.can.timing import BITRATE_BPS, worst_case_frame_bits
+from aaubot.platform.can.timing import BITRATE_BPS
 from aaubot.platform.can.units import joint_units, pot_angle_of_mv
 from aaubot.robot.description import MOTORS, default_description
 from aaubot.robot.joints import N_JOINTS, Joint
@@ -74,6 +84,9 @@ log = logging.getLogger(__name__)
 SEED_POSITION_GAINS = PositionRegulatorGains(kp=100, ki=10, kd=200, velocity_feedforward=1600,
                                              acceleration_feedforward=1000)
 """Seed Table 7.1 (P 100, I 10, D 200, K_omega 1600 uA/(rad/s), K_alpha 1000 uA/(rad/s^2))."""
+
+DEFAULT_VELOCITY_GAINS = VelocityRegulatorGains(kp_ma_per_rad_s=20, ki_ma_per_rad=500)
+"""0x60F9 = the virtual robot's default velocity PI (0.02 A/(rad/s), 0.5 A/rad; V2, P3)."""
 
 
 class FaultReason(Enum):
@@ -110,6 +123,7 @@ class DriverConfig:
     plan: PdoPlan = field(default_factory=PdoPlan)
     rate_hz: float = 250.0  # seed 3.1 (Johnnie's 250 Hz)
     gains: PositionRegulatorGains = SEED_POSITION_GAINS
+    velocity_gains: VelocityRegulatorGains = DEFAULT_VELOCITY_GAINS  # 0x60F9 (P3)
     max_following_error_qc: int = 2000  # seed 7.5 "2000 ticks" (0x6065 default)
     sdo_timeout_s: float = 0.3
     watchdog_cycles: int = 5  # consecutive cycles without a node's TxPDO -> silent; 0 = off
@@ -199,10 +213,18 @@ class EposDriver:
         self._active = np.zeros(N_MOTORS, dtype=bool)
         for m in self.motors:
             self._active[m.index] = True
-        # Commands, joint side (seed order 1..19) and per-motor current.
-        self._command_joint = np.zeros(N_JOINTS)
+        # Commands per motor (Table K.1 order): mode, joint-side position (rad) and
+        # velocity (rad/s), motor current (A); until the first one the measured positions
+        # are held in the plan's position mode.
+        self._hold_modes = (self.plan.position_mode,) * N_MOTORS
+        self._command_modes: tuple[AmplifierMode, ...] = self._hold_modes
+        self._command_position = np.zeros(N_MOTORS)
+        self._command_velocity = np.zeros(N_MOTORS)
         self._command_current_a = np.zeros(N_MOTORS)
         self._have_command = False
+        self._sent_modes: tuple[AmplifierMode, ...] = self._hold_modes
+        self.mode_switches = 0  # cycles in which a motor changed mode (mode byte, P1)
+        self.current_slot_conflicts = 0  # dual joint, both motors current, unequal (C8)
         self._build_tables()
         self._connect()
 
@@ -214,7 +236,7 @@ class EposDriver:
             for base in (COB_EMCY_BASE, COB_SDO_TX, COB_SDO_RX, COB_HEARTBEAT):
                 self._known.add(base + m.node_id)
         self._known |= {COB_NMT, COB_SYNC, COB_CONTROLWORD}
-        self._known |= {f.cob_id for f in self.plan.command_frames}
+        self._known |= {f.cob_id for fam in FAMILIES for f in family_frames(fam)}
         self._known |= set(self._expected)
         self._n_expected = {n: sum(1 for cob, (i, _) in self._expected.items()
                                    if MOTORS_BY_INDEX[i].can_bus == n) for n in self.links}
@@ -335,19 +357,24 @@ class EposDriver:
         motor = MOTORS[spec.motor]
         sdo[Obj.CONTROLWORD].raw = Controlword.FAULT_RESET
         sdo[Obj.CONTROLWORD].raw = Controlword.DISABLE_VOLTAGE
-        sdo[Obj.MODES_OF_OPERATION].raw = int(self.plan.mode)
+        # start in the position mode: the driver holds the measured positions until the
+        # first command, whose mode bytes then switch each amplifier (P1)
+        sdo[Obj.MODES_OF_OPERATION].raw = int(self.plan.position_mode)
         sdo[Obj.MAX_FOLLOWING_ERROR].raw = cfg.max_following_error_qc
         g = cfg.gains
         pcp = sdo[Obj.POSITION_CONTROL_PARAMETER]
         pcp[1].raw, pcp[2].raw, pcp[3].raw = g.kp, g.ki, g.kd
         pcp[4].raw, pcp[5].raw = g.velocity_feedforward, g.acceleration_feedforward
+        vg = cfg.velocity_gains  # 0x60F9, our unit convention P3
+        vcp = sdo[Obj.VELOCITY_CONTROL_PARAMETER]
+        vcp[1].raw, vcp[2].raw = vg.kp_ma_per_rad_s, vg.ki_ma_per_rad
         limit_ma = int(motor.max_current_a * 1000)
         sdo[Obj.MOTOR_DATA][1].raw = limit_ma // 2  # continuous current (I2t), D7
         sdo[Obj.MOTOR_DATA][2].raw = limit_ma  # output current limit
         lo, hi = sorted((units.position_qc(spec.lower_rad), units.position_qc(spec.upper_rad)))
         sdo[Obj.SOFTWARE_POSITION_LIMIT][1].raw = lo
         sdo[Obj.SOFTWARE_POSITION_LIMIT][2].raw = hi
-        if self.plan.mode is AmplifierMode.PROFILE_POSITION:
+        if self.plan.position_mode is AmplifierMode.PROFILE_POSITION:
             sdo[Obj.PROFILE_VELOCITY].raw = cfg.profile_velocity_rpm
             sdo[Obj.PROFILE_ACCELERATION].raw = cfg.profile_acceleration_rpm_s
             sdo[Obj.PROFILE_DECELERATION].raw = cfg.profile_acceleration_rpm_s
@@ -436,40 +463,88 @@ class EposDriver:
                 self._raise_fault(FaultReason.SDO_TIMEOUT, f"no position from node "
                                   f"{m.node_id:#04x} ({m.name}): {exc}", m)
             self.position_qc[m.index] = qc
-            if m.unit == 1:
-                self._command_joint[m.joint.index] = joint_units(m.joint).position_rad(qc)
+
+    def set_command(self, modes, position_rad: np.ndarray, velocity_rad_s: np.ndarray,
+                    current_a: np.ndarray) -> None:
+        """Per-motor command (23 each, Table K.1 order): mode, joint-side position (rad,
+        position modes), joint-side velocity (rad/s, velocity mode), motor current (A,
+        current mode).  Each mode must be one the plan maps (:attr:`PdoPlan.accepted_modes`);
+        a single DISABLED motor runs current mode at 0 mA (P2)."""
+        modes = normalise_modes(modes)
+        bad = [m for m in modes if m not in self.plan.accepted_modes]
+        if bad:
+            k = modes.index(bad[0])
+            raise ValueError(f"motor {MOTORS_BY_INDEX[k].name}: mode {bad[0].name} is not "
+                             f"mapped by the PDO plan (J.2 carries "
+                             f"{self.plan.position_mode.name})")
+        arrays = []
+        for name, v in (("positions", position_rad), ("velocities", velocity_rad_s),
+                        ("currents", current_a)):
+            v = np.asarray(v, dtype=float)
+            if v.shape != (N_MOTORS,):
+                raise ValueError(f"motor {name} must be {N_MOTORS} values")
+            arrays.append(v)
+        pos, vel, cur = arrays
+        for name, v, fam in (("position", pos, AmplifierMode.POSITION),
+                             ("velocity", vel, AmplifierMode.VELOCITY),
+                             ("current", cur, AmplifierMode.CURRENT)):
+            used = np.array([family_of(m) is fam and m is not AmplifierMode.DISABLED
+                             for m in modes])
+            if not np.all(np.isfinite(v[used])):
+                k = int(np.flatnonzero(used & ~np.isfinite(v))[0])
+                raise ValueError(f"motor {MOTORS_BY_INDEX[k].name}: {name} set-point is not "
+                                 "finite")
+        with self._lock:
+            self._command_modes = modes
+            self._command_position = np.where(np.isfinite(pos), pos, 0.0)
+            self._command_velocity = np.where(np.isfinite(vel), vel, 0.0)
+            self._command_current_a = np.where(np.isfinite(cur), cur, 0.0)
+            self._have_command = True
 
     def set_joint_setpoints(self, values: np.ndarray) -> None:
-        """Joint-side set-points in seed order 1..19: rad (position modes) or rad/s
-        (velocity mode).  Both motors of a dual joint get the same set-point (Table J.1/J.2)."""
+        """Joint-side set-points in seed order 1..19 for a uniform plan: rad (position
+        modes) or rad/s (velocity mode).  Both motors of a dual joint get the same
+        set-point (Table J.1/J.2)."""
         values = np.asarray(values, dtype=float)
         if values.shape != (N_JOINTS,) or not np.all(np.isfinite(values)):
             raise ValueError(f"joint set-points must be {N_JOINTS} finite values")
-        with self._lock:
-            self._command_joint = values.copy()
-            self._have_command = True
+        mode = self.plan.uniform_mode
+        if mode is None or mode is AmplifierMode.CURRENT:
+            raise ValueError("set_joint_setpoints needs a uniform position or velocity plan; "
+                             "use set_command")
+        motor = np.array([values[m.joint.index] for m in MOTORS_BY_INDEX])
+        z = np.zeros(N_MOTORS)
+        if mode is AmplifierMode.VELOCITY:
+            self.set_command(mode, z, motor, z)
+        else:
+            self.set_command(mode, motor, z, z)
 
     def set_motor_currents(self, current_a: np.ndarray) -> None:
-        """Per-motor currents (23, A).  Table J.3 carries one current per joint, heard by
-        both motors of a dual joint: their mean is sent (deviation C8)."""
+        """Per-motor currents (23, A), every motor in current mode.  Table J.3 carries one
+        current per joint, heard by both motors of a dual joint: their mean is sent
+        (deviation C8)."""
         current_a = np.asarray(current_a, dtype=float)
         if current_a.shape != (N_MOTORS,) or not np.all(np.isfinite(current_a)):
             raise ValueError(f"motor currents must be {N_MOTORS} finite values")
-        with self._lock:
-            self._command_current_a = current_a.copy()
-            self._have_command = True
+        z = np.zeros(N_MOTORS)
+        self.set_command(AmplifierMode.CURRENT, z, z, current_a)
 
     # ---- the cycle ---------------------------------------------------------------------
     @property
     def command_reserve_s(self) -> float:
-        """Worst-case bus time of one cycle's command frames + control word(s), per bus."""
+        """Worst-case bus time of one cycle's command frames + control word(s), per bus,
+        for the modes of the last command sent (a mode switch changes the frames from the
+        next cycle on)."""
         worst = 0
         for n in self.links:
-            bits = sum(worst_case_frame_bits(f.dlc) for f in self.plan.command_frames
-                       if f.bus == n) + self.plan.controlwords_per_cycle * \
-                worst_case_frame_bits(2)
+            bits = sum(f.worst_bits for f in self.plan.command_cycle_frames(n, self._sent_modes))
             worst = max(worst, bits)
         return worst / BITRATE_BPS
+
+    @property
+    def sent_modes(self) -> tuple[AmplifierMode, ...]:
+        """The per-motor modes of the last command frames sent."""
+        return self._sent_modes
 
     def begin_cycle(self) -> float:
         """Send SYNC on every bus; returns the time it was queued."""
@@ -572,51 +647,83 @@ class EposDriver:
             self._send_controlword(link, int(Controlword.SHUTDOWN))
 
     def send_commands(self) -> None:
-        """Send this cycle's command RxPDOs (J.1-J.3) and control word(s) (J.4); while
-        disabled (:meth:`disable_all`) only the "disable voltage" control word."""
+        """Send this cycle's command RxPDOs (J.1-J.3: the frames of the families in use) and
+        control word(s) with the mode bytes (J.4, P1); while disabled (:meth:`disable_all`)
+        only the "disable voltage" control word.  Every motor's set-point for its new mode
+        goes out in this cycle's frames, before the control frame that switches the mode:
+        no amplifier runs a mode on a stale set-point."""
         if self.safe:
             return
         if self.disabled:
             for link in self.links.values():
                 self._send_controlword(link, int(Controlword.DISABLE_VOLTAGE))
             return
-        plan = self.plan
         with self._lock:
-            joint = self._command_joint.copy()
-            current = self._command_current_a.copy()
-            if not self._have_command:  # hold the measured positions
-                for m in self.motors:
-                    if m.unit == 1:
-                        joint[m.joint.index] = joint_units(m.joint).position_rad(
-                            int(self.position_qc[m.index]))
+            if self._have_command:
+                modes = self._command_modes
+                pos = self._command_position.copy()
+                vel = self._command_velocity.copy()
+                cur = self._command_current_a.copy()
+            else:  # hold the measured positions
+                modes = self._hold_modes
+                pos = np.array([joint_units(m.joint).position_rad(int(self.position_qc[k]))
+                                for k, m in enumerate(MOTORS_BY_INDEX)])
+                vel = np.zeros(N_MOTORS)
+                cur = np.zeros(N_MOTORS)
+            measured = self.position_qc.copy()
+        if modes != self._sent_modes:
+            self.mode_switches += 1
+        self._sent_modes = modes
+        frames = self.plan.command_frames if modes == self.plan.modes else \
+            self.plan.command_frames_for(modes)
+        profile = AmplifierMode.PROFILE_POSITION in modes
         for link in self.links.values():
-            for frame in plan.command_frames:
+            for frame in frames:
                 if frame.bus != link.number:
                     continue
                 payload = bytearray()
                 for j in frame.joints:
-                    payload += self._encode_setpoint(j, joint, current)
+                    payload += self._encode_slot(frame.family, j, modes, pos, vel, cur,
+                                                 measured)
                 self._send(link, can.Message(arbitration_id=frame.cob_id, data=bytes(payload),
                                              is_extended_id=False))
-            if plan.mode is AmplifierMode.PROFILE_POSITION:
+            if profile:
                 self._send_controlword(link, int(Controlword.PP_SETPOINT_CLEARED))
                 self._send_controlword(link, int(Controlword.PP_NEW_SETPOINT))
             else:
                 self._send_controlword(link, int(Controlword.ENABLE_OPERATION))
 
-    def _encode_setpoint(self, j: Joint, joint: np.ndarray, current_a: np.ndarray) -> bytes:
+    def _encode_slot(self, family: AmplifierMode, j: Joint, modes, pos: np.ndarray,
+                     vel: np.ndarray, cur: np.ndarray, measured_qc: np.ndarray) -> bytes:
+        """One joint's bytes in a frame of ``family``: the set-point of the joint's motor(s)
+        in that family (motor 1 first when both are; the mean current when both are in
+        current mode, C8); a joint without a motor in the family gets a harmless value
+        (measured position, 0 rpm, 0 mA) that its amplifiers store but do not use."""
         u = joint_units(j)
-        mode = self.plan.mode
-        if mode in (AmplifierMode.POSITION, AmplifierMode.PROFILE_POSITION):
-            return struct.pack("<i", u.position_qc(joint[j.index]))
-        if mode is AmplifierMode.VELOCITY:
-            return struct.pack("<i", u.velocity_rpm(joint[j.index]))
-        motors = [m.index for m in MOTORS_BY_INDEX if m.joint == j]
-        return struct.pack("<h", u.current_ma(float(np.mean(current_a[motors]))))
+        motors = _MOTORS_OF_JOINT[j]
+        mine = [k for k in motors if family_of(modes[k]) is family]
+        if family is AmplifierMode.POSITION:
+            if mine:
+                return struct.pack("<i", u.position_qc(pos[mine[0]]))
+            return struct.pack("<i", int(measured_qc[motors[0]]))
+        if family is AmplifierMode.VELOCITY:
+            return struct.pack("<i", u.velocity_rpm(vel[mine[0]]) if mine else 0)
+        values = [0.0 if modes[k] is AmplifierMode.DISABLED else float(cur[k]) for k in mine]
+        if len(values) > 1 and values[0] != values[1]:
+            self.current_slot_conflicts += 1
+        return struct.pack("<h", u.current_ma(float(np.mean(values))) if values else 0)
 
     def _send_controlword(self, link: _BusLink, cw: int) -> None:
+        """Control word + the mode byte (0x6060) of every amplifier of the bus, node-ID
+        order (P1): the amplifiers' RxPDO 4 maps the full length, so every control frame,
+        also "disable voltage", carries the modes."""
         self._send(link, can.Message(arbitration_id=COB_CONTROLWORD, is_extended_id=False,
-                                     data=struct.pack("<H", cw)))
+                                     data=self._control_payload(link.number, cw)))
+
+    def _control_payload(self, bus: int, cw: int) -> bytes:
+        modes = self._sent_modes
+        return struct.pack("<H", cw) + bytes(
+            (int(wire_mode(modes[k])) & 0xFF) for k in _BUS_MOTORS_BY_NODE[bus])
 
     def _send(self, link: _BusLink, msg: can.Message) -> bool:
         if link.bus_off:
@@ -659,7 +766,7 @@ class EposDriver:
                 try:
                     link.bus.send(can.Message(arbitration_id=COB_CONTROLWORD,
                                               is_extended_id=False,
-                                              data=struct.pack("<H", 0)))
+                                              data=self._control_payload(link.number, 0)))
                     link.bus.send(can.Message(arbitration_id=COB_NMT, is_extended_id=False,
                                               data=bytes([0x80, 0])))
                 except can.CanError:
@@ -687,6 +794,11 @@ class EposDriver:
         return {"joint_position_rad": pos, "joint_velocity_rad_s": vel,
                 "joint_absolute_rad": absolute, "motor_current_a": cur,
                 "amplifier_fault": self.amplifier_fault.copy()}
+
+
+_MOTORS_OF_JOINT = {j: [m.index for m in MOTORS_BY_INDEX if m.joint == j] for j in Joint}
+_BUS_MOTORS_BY_NODE = {b: [m.index for m in sorted(MOTORS_BY_INDEX, key=lambda m: m.node_id)
+                           if m.can_bus == b] for b in BUSES}
 
 
 class _FnListener(can.Listener):

@@ -82,6 +82,24 @@ class PositionRegulatorGains:
 
 
 @dataclass(frozen=True)
+class VelocityRegulatorGains:
+    """EPOS velocity regulator 0x60F9.1-2 (INTEGER16; the firmware gives no unit, "depend
+    on hardware").  Our convention (deviation P3), motor side: P in mA per rad/s, I in mA
+    per rad (i = P e + I integral(e) dt), so 0x60F9 = (400, 10000) is the velocity
+    cascade's 0.4 A/(rad/s), 10 A/rad."""
+
+    kp_ma_per_rad_s: int = 20  # the virtual robot's default 0.02 A/(rad/s) (V2)
+    ki_ma_per_rad: int = 500  # 0.5 A/rad (V2)
+
+    def __post_init__(self) -> None:
+        for name in ("kp_ma_per_rad_s", "ki_ma_per_rad"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and 0 <= v <= 32767):
+                raise ValueError(f"VelocityRegulatorGains.{name} = {v!r}: 0x60F9 takes an "
+                                 "integer 0..32767")
+
+
+@dataclass(frozen=True)
 class AmplifierDemand:
     """What the amplifier asks of its motor for the next 1 ms tick.
 
@@ -99,6 +117,7 @@ class AmplifierDemand:
     velocity_feedforward_rpm: float = 0.0
     gains: PositionRegulatorGains = PositionRegulatorGains()
     current_limit_ma: int = 10_000
+    velocity_gains: VelocityRegulatorGains = VelocityRegulatorGains()
 
 
 @dataclass(frozen=True)
@@ -283,6 +302,8 @@ class EposEmulator:
         self.state = DriveState.SWITCH_ON_DISABLED
         self.mode = AmplifierMode.PROFILE_POSITION  # 0x6060 default 1 (EDS)
         self.gains = PositionRegulatorGains(150, 10, 200, 0, 0)  # EDS defaults of 0x60FB
+        self.velocity_gains = VelocityRegulatorGains()  # 0x60F9 (EDS: no default; P3)
+        self.mode_changes = 0
         self._controlword = 0
         self._fault_code = EmcyCode.NO_ERROR
         self._error_register = 0
@@ -418,9 +439,14 @@ class EposEmulator:
                 raise SdoAbortedError(ABORT_VALUE_RANGE) from None
             if mode not in EMULATED_MODES:
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
-            self.mode = mode
-            self._demand_qc = float(self._sample.position_qc)
-            self._profile_velocity_rpm = 0.0
+            if mode != self.mode:  # the mode byte re-asserts the mode every cycle (P1)
+                self.mode = mode
+                self.mode_changes += 1
+                self._demand_qc = float(self._sample.position_qc)
+                self._profile_velocity_rpm = 0.0
+        elif index == Obj.VELOCITY_CONTROL_PARAMETER and subindex in (1, 2):
+            name = ("kp_ma_per_rad_s", "ki_ma_per_rad")[subindex - 1]
+            self.velocity_gains = replace(self.velocity_gains, **{name: int(value)})
         elif index == Obj.POSITION_CONTROL_PARAMETER and 1 <= subindex <= 5:
             name = ("kp", "ki", "kd", "velocity_feedforward", "acceleration_feedforward")
             self.gains = replace(self.gains, **{name[subindex - 1]: int(value)})
@@ -623,13 +649,14 @@ class EposEmulator:
             / QUADCOUNTS_PER_TURN
         limit = self._stored(int(Obj.MOTOR_DATA), 2) or 10_000
         key = (enabled, mode, self._demand_qc, velocity, self._current_setting_ma, rate_rpm,
-               self.gains, limit)
+               self.gains, limit, self.velocity_gains)
         if key != self._demand_key:  # an unchanged demand is passed as the same object
             self._demand_key = key
             self._demand = AmplifierDemand(
                 enabled=enabled, mode=mode, position_qc=self._demand_qc,
                 velocity_rpm=velocity, current_ma=float(self._current_setting_ma),
-                velocity_feedforward_rpm=rate_rpm, gains=self.gains, current_limit_ma=limit)
+                velocity_feedforward_rpm=rate_rpm, gains=self.gains, current_limit_ma=limit,
+                velocity_gains=self.velocity_gains)
         self._sample = self.backend.step(self._demand)
         if enabled and mode in POSITION_MODES:
             self._following_error_qc = self._demand_qc - self._sample.position_qc
@@ -710,4 +737,5 @@ def node_transmitter(msg: can.Message) -> str:
 
 
 __all__ = ["AmplifierDemand", "EmulatedBusNodes", "EposEmulator", "MotorBackend",
-           "MotorSample", "PositionRegulatorGains", "SimpleMotorBackend", "node_transmitter"]
+           "MotorSample", "PositionRegulatorGains", "SimpleMotorBackend",
+           "VelocityRegulatorGains", "node_transmitter"]

@@ -133,6 +133,8 @@ class Obj(IntEnum):
     PROFILE_ACCELERATION = 0x6083  # U32, rpm/s
     PROFILE_DECELERATION = 0x6084  # U32, rpm/s
     QUICKSTOP_DECELERATION = 0x6085
+    HOMING_METHOD = 0x6098  # I8; homing mode only (1-byte filler, P1)
+    VELOCITY_CONTROL_PARAMETER = 0x60F9  # sub 1 P, 2 I (I16; units: P3)
     POSITION_CONTROL_PARAMETER = 0x60FB  # sub 1 P, 2 I, 3 D, 4 Kw, 5 Ka
     TARGET_VELOCITY = 0x60FF
     MOTOR_DATA = 0x6410  # sub 1 continuous current limit mA, sub 2 output current limit mA

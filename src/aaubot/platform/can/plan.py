@@ -130,30 +130,79 @@ COMMAND_MODES = (AmplifierMode.POSITION, AmplifierMode.VELOCITY, AmplifierMode.C
                  AmplifierMode.PROFILE_POSITION)
 """Modes the plan can command (Tables J.1-J.3); profile position reuses the J.2 frames."""
 
-_MODE_FRAMES = {
-    AmplifierMode.VELOCITY: (0x200, _VELOCITY_POSITION_FRAMES, Obj.VELOCITY_MODE_SETTING, 32),
-    AmplifierMode.POSITION: (0x300, _VELOCITY_POSITION_FRAMES, Obj.POSITION_MODE_SETTING, 32),
-    AmplifierMode.PROFILE_POSITION: (0x300, _VELOCITY_POSITION_FRAMES, Obj.TARGET_POSITION, 32),
-    AmplifierMode.CURRENT: (0x400, _CURRENT_FRAMES, Obj.CURRENT_MODE_SETTING, 16),
-}
+PLAN_MODES = (*COMMAND_MODES, AmplifierMode.DISABLED)
+"""Per-motor modes a plan accepts; a single DISABLED motor among enabled ones runs in
+current mode at 0 mA (the shared control word cannot switch one power stage off, P2)."""
 
-_FILLERS = {  # bytes to skip -> harmless homing-only objects (C3)
+FAMILIES = (AmplifierMode.VELOCITY, AmplifierMode.POSITION, AmplifierMode.CURRENT)
+"""The three command-frame families in frame order: J.1 (0x201..), J.2 (0x301..),
+J.3 (0x401..)."""
+
+_FAMILY_FRAMES = {
+    AmplifierMode.VELOCITY: (0x200, _VELOCITY_POSITION_FRAMES, 32),
+    AmplifierMode.POSITION: (0x300, _VELOCITY_POSITION_FRAMES, 32),
+    AmplifierMode.CURRENT: (0x400, _CURRENT_FRAMES, 16),
+}
+_FAMILY_RXPDO = {AmplifierMode.VELOCITY: 1, AmplifierMode.POSITION: 2,
+                 AmplifierMode.CURRENT: 3}
+"""RxPDO number of each family's set-point slot; RxPDO 4 = control word + mode (P1)."""
+RXPDO_CONTROL = 4
+
+_FILLERS = {  # bytes to skip -> harmless homing-only objects (C3, P1)
     0: (),
+    1: ((int(Obj.HOMING_METHOD), 0, 8),),
     2: ((int(Obj.HOMING_CURRENT_THRESHOLD), 0, 16),),
+    3: ((int(Obj.HOMING_CURRENT_THRESHOLD), 0, 16), (int(Obj.HOMING_METHOD), 0, 8)),
     4: ((int(Obj.HOME_POSITION), 0, 32),),
     6: ((int(Obj.HOME_POSITION), 0, 32), (int(Obj.HOMING_CURRENT_THRESHOLD), 0, 16)),
 }
 
 
+def family_of(mode: AmplifierMode) -> AmplifierMode:
+    """The command-frame family that carries ``mode``'s set-point: profile position ->
+    POSITION (J.2), DISABLED -> CURRENT (J.3 at 0 mA, P2)."""
+    if mode is AmplifierMode.PROFILE_POSITION:
+        return AmplifierMode.POSITION
+    if mode is AmplifierMode.DISABLED:
+        return AmplifierMode.CURRENT
+    return mode
+
+
+def wire_mode(mode: AmplifierMode) -> AmplifierMode:
+    """The 0x6060 value an amplifier runs for a commanded ``mode`` (DISABLED -> CURRENT)."""
+    return AmplifierMode.CURRENT if mode is AmplifierMode.DISABLED else mode
+
+
+def normalise_modes(modes) -> tuple[AmplifierMode, ...]:
+    """One mode for every motor (a single mode) or the 23 modes in wiring order (Table
+    K.1), checked against :data:`PLAN_MODES`; POSITION and PROFILE_POSITION exclude each
+    other (both map the J.2 bytes, to 0x2062 or 0x607A)."""
+    if isinstance(modes, AmplifierMode | int) and not isinstance(modes, bool):
+        modes = (modes,) * len(MOTORS_BY_INDEX)
+    out = tuple(AmplifierMode(int(m)) for m in modes)
+    if len(out) != len(MOTORS_BY_INDEX):
+        raise ValueError(f"PDO plan needs {len(MOTORS_BY_INDEX)} motor modes, got {len(out)}")
+    for m, mode in zip(MOTORS_BY_INDEX, out, strict=True):
+        if mode not in PLAN_MODES:
+            raise ValueError(f"PDO plan: motor {m.name} mode {mode.name} is not one of "
+                             f"{[x.name.lower() for x in PLAN_MODES]}")
+    if AmplifierMode.POSITION in out and AmplifierMode.PROFILE_POSITION in out:
+        raise ValueError("PDO plan mixes position and profile position mode: both use the "
+                         "J.2 bytes (0x2062 / 0x607A); choose one")
+    return out
+
+
 @dataclass(frozen=True)
 class CommandFrame:
     """One command RxPDO: COB-ID, bus, the joints whose set-points it carries in byte order,
-    and the set-point size in bytes (4 for position/velocity, 2 for current)."""
+    the set-point size in bytes (4 for position/velocity, 2 for current) and its family
+    (VELOCITY J.1, POSITION J.2, CURRENT J.3)."""
 
     cob_id: int
     bus: int
     joints: tuple[Joint, ...]
     slot_bytes: int
+    family: AmplifierMode = AmplifierMode.POSITION
 
     @property
     def dlc(self) -> int:
@@ -165,6 +214,16 @@ class CommandFrame:
     @property
     def motors(self) -> tuple[MotorSlot, ...]:
         return tuple(m for j in self.joints for m in motors_of_joint(j))
+
+
+def family_frames(family: AmplifierMode) -> tuple[CommandFrame, ...]:
+    """Every frame of one family (Table J.1, J.2 or J.3)."""
+    base, frames, bits = _FAMILY_FRAMES[family]
+    return tuple(CommandFrame(base + number, motors_of_joint(joints[0])[0].can_bus, joints,
+                              bits // 8, family) for number, joints in frames)
+
+
+_ALL_FRAMES = {f: family_frames(f) for f in FAMILIES}
 
 
 @dataclass(frozen=True)
@@ -221,26 +280,47 @@ def tx_pdos_for(measurements: frozenset[Measurement] | set[Measurement]) -> tupl
 
 @dataclass(frozen=True)
 class PdoPlan:
-    """The cyclic traffic of all five buses for one command mode and one TxPDO selection."""
+    """The cyclic traffic of all five buses for per-motor command modes and one TxPDO
+    selection.
 
-    mode: AmplifierMode = AmplifierMode.POSITION
+    ``mode``: one :class:`AmplifierMode` for every motor, or the 23 modes in wiring order
+    (Table K.1); normalised to the single mode when all are equal.  :attr:`modes` is the
+    per-motor tuple.  Every amplifier maps the slot of its joint in all three command
+    families (RxPDO 1: J.1 velocity 0x206B, RxPDO 2: J.2 position 0x2062 - profile
+    position 0x607A when the plan has profile-position motors, RxPDO 3: J.3 current
+    0x2030) and RxPDO 4 = the control word frame 0x501 extended by one mode byte (0x6060)
+    per amplifier of the bus (P1).  Each cycle only the frames of the families in use are
+    sent, each frame when at least one of its joints has a motor in that family; the
+    modes given here are what the budget counts and what the amplifiers start in."""
+
+    mode: AmplifierMode | tuple[AmplifierMode, ...] = AmplifierMode.POSITION
     tx_pdos: tuple[TxPdo, ...] = (TxPdo.TX1, TxPdo.TX2, TxPdo.TX3)
     name: str = "seed"
 
     def __post_init__(self) -> None:
-        if self.mode not in COMMAND_MODES:
+        try:
+            modes = normalise_modes(self.mode)
+        except ValueError as exc:
             raise ValueError(f"PDO plan mode must be one of "
-                             f"{[m.name.lower() for m in COMMAND_MODES]}, got {self.mode!r}")
+                             f"{[m.name.lower() for m in COMMAND_MODES]} (per motor also "
+                             f"disabled): {exc}") from None
+        if all(m is AmplifierMode.DISABLED for m in modes):
+            raise ValueError("PDO plan mode must be one of "
+                             f"{[m.name.lower() for m in COMMAND_MODES]}, got every motor "
+                             "disabled")
+        object.__setattr__(self, "modes", modes)
+        object.__setattr__(self, "mode", modes[0] if len(set(modes)) == 1 else modes)
         if len(set(self.tx_pdos)) != len(self.tx_pdos):
             raise ValueError("PDO plan lists a TxPDO twice")
-        for frame in self.command_frames:
-            buses = {m.can_bus for m in frame.motors}
-            if buses != {frame.bus}:
-                raise AssertionError(f"frame {frame.cob_id:#x} spans buses {buses}")
+        for frames in _ALL_FRAMES.values():
+            for frame in frames:
+                buses = {m.can_bus for m in frame.motors}
+                if buses != {frame.bus}:
+                    raise AssertionError(f"frame {frame.cob_id:#x} spans buses {buses}")
 
     # ---- presets -------------------------------------------------------------------------
     @classmethod
-    def preset(cls, name: str, mode: AmplifierMode = AmplifierMode.POSITION) -> PdoPlan:
+    def preset(cls, name: str, mode=AmplifierMode.POSITION) -> PdoPlan:
         """``seed`` (all three J.7 TxPDOs), ``all`` (every measurement once: 0x180+0x280),
         ``position_velocity`` (0x180 only: current and potentiometer switched off)."""
         try:
@@ -254,47 +334,115 @@ class PdoPlan:
 
     @classmethod
     def for_measurements(cls, measurements: set[Measurement],
-                         mode: AmplifierMode = AmplifierMode.POSITION) -> PdoPlan:
+                         mode=AmplifierMode.POSITION) -> PdoPlan:
         names = "+".join(sorted(m.value for m in measurements)) or "none"
         return cls(mode, tx_pdos_for(measurements), names)
+
+    def with_modes(self, modes) -> PdoPlan:
+        """The same TxPDO selection with other per-motor modes."""
+        return PdoPlan(modes, self.tx_pdos, self.name)
 
     # ---- contents ------------------------------------------------------------------------
     @property
     def measurements(self) -> frozenset[Measurement]:
         return frozenset(f for tx in self.tx_pdos for f in tx.fields)
 
+    @property
+    def uniform_mode(self) -> AmplifierMode | None:
+        """The one mode of every motor, None for a mixed plan."""
+        return self.mode if isinstance(self.mode, AmplifierMode) else None
+
+    @property
+    def position_mode(self) -> AmplifierMode:
+        """What the J.2 bytes set: PROFILE_POSITION (0x607A) if a motor of the plan runs
+        profile position mode, else POSITION (0x2062)."""
+        return AmplifierMode.PROFILE_POSITION if AmplifierMode.PROFILE_POSITION in \
+            self.modes else AmplifierMode.POSITION
+
+    @property
+    def accepted_modes(self) -> frozenset[AmplifierMode]:
+        """Modes a command may give a motor at run time (the mode byte switches them)."""
+        return frozenset({AmplifierMode.VELOCITY, AmplifierMode.CURRENT,
+                          AmplifierMode.DISABLED, self.position_mode})
+
+    def command_frames_for(self, modes) -> tuple[CommandFrame, ...]:
+        """The command frames one cycle sends for per-motor ``modes``, in J.1, J.2, J.3
+        order: a frame is sent when one of its joints has a motor in the frame's family."""
+        modes = normalise_modes(modes)
+        used = {f: set() for f in FAMILIES}
+        for m, mode in zip(MOTORS_BY_INDEX, modes, strict=True):
+            used[family_of(mode)].add(m.joint)
+        return tuple(fr for fam in FAMILIES for fr in _ALL_FRAMES[fam]
+                     if used[fam].intersection(fr.joints))
+
     @cached_property
     def command_frames(self) -> tuple[CommandFrame, ...]:
-        base, frames, _, bits = _MODE_FRAMES[self.mode]
-        out = []
-        for number, joints in frames:
-            bus = motors_of_joint(joints[0])[0].can_bus
-            out.append(CommandFrame(base + number, bus, joints, bits // 8))
-        return tuple(out)
+        return self.command_frames_for(self.modes)
+
+    def setpoint_object_of(self, family: AmplifierMode) -> tuple[int, int, int]:
+        """(index, subindex, bits) the family's slot maps to (firmware 9.4, 9.9, 9.11)."""
+        if family is AmplifierMode.VELOCITY:
+            return (int(Obj.VELOCITY_MODE_SETTING), 0, 32)
+        if family is AmplifierMode.CURRENT:
+            return (int(Obj.CURRENT_MODE_SETTING), 0, 16)
+        if self.position_mode is AmplifierMode.PROFILE_POSITION:
+            return (int(Obj.TARGET_POSITION), 0, 32)
+        return (int(Obj.POSITION_MODE_SETTING), 0, 32)
 
     @property
     def setpoint_object(self) -> tuple[int, int, int]:
-        _, _, obj, bits = _MODE_FRAMES[self.mode]
-        return (int(obj), 0, bits)
+        """The set-point object of a uniform plan's mode."""
+        mode = self.uniform_mode
+        if mode is None:
+            raise ValueError("a mixed plan has one set-point object per family")
+        return self.setpoint_object_of(family_of(mode))
+
+    @staticmethod
+    def controlwords_for(modes) -> int:
+        """1; 2 when a motor runs profile position mode (new set-point bit 4 needs a
+        rising edge each cycle: 0x002F then 0x003F; deviation C4)."""
+        return 2 if AmplifierMode.PROFILE_POSITION in tuple(modes) else 1
 
     @property
     def controlwords_per_cycle(self) -> int:
-        """1; 2 in profile position mode (new set-point bit 4 needs a rising edge each
-        cycle: 0x002F then 0x003F; deviation C4)."""
-        return 2 if self.mode is AmplifierMode.PROFILE_POSITION else 1
+        return self.controlwords_for(self.modes)
 
-    def command_frame_of(self, joint: Joint) -> CommandFrame:
-        for frame in self.command_frames:
+    def command_frame_of(self, joint: Joint, family: AmplifierMode | None = None
+                         ) -> CommandFrame:
+        """The frame of ``family`` (default: the uniform plan's) carrying ``joint``."""
+        if family is None:
+            mode = self.uniform_mode
+            family = family_of(mode) if mode is not None else AmplifierMode.POSITION
+        for frame in _ALL_FRAMES[family_of(family)]:
             if joint in frame.joints:
                 return frame
         raise KeyError(f"{joint.joint_name} has no command frame")
 
+    @staticmethod
+    def controlword_dlc(bus: int) -> int:
+        """Control word (2 bytes) + one mode byte per amplifier of ``bus`` (P1)."""
+        return 2 + sum(1 for m in MOTORS_BY_INDEX if m.can_bus == bus)
+
+    @staticmethod
+    def mode_byte_offset(motor: MotorSlot) -> int:
+        """Byte of ``motor``'s mode in the control frame: 2 + rank of its node ID on its
+        bus."""
+        ids = sorted(m.node_id for m in MOTORS_BY_INDEX if m.can_bus == motor.can_bus)
+        return 2 + ids.index(motor.node_id)
+
     def rx_mappings(self, motor: MotorSlot) -> tuple[PdoMapping, ...]:
-        """RxPDO1 = this motor's command slot (fillers first, C3); RxPDO2 = control word."""
-        frame = self.command_frame_of(motor.joint)
-        entries = _FILLERS[frame.offset_of(motor.joint)] + (self.setpoint_object,)
-        return (PdoMapping(1, frame.cob_id, entries),
-                PdoMapping(2, COB_CONTROLWORD, ((int(Obj.CONTROLWORD), 0, 16),)))
+        """RxPDO 1-3 = this motor's joint slot in J.1, J.2, J.3 (fillers first, C3);
+        RxPDO 4 = control word + fillers + this amplifier's mode byte (0x6060, P1)."""
+        out = []
+        for fam in FAMILIES:
+            frame = self.command_frame_of(motor.joint, fam)
+            entries = _FILLERS[frame.offset_of(motor.joint)] + (self.setpoint_object_of(fam),)
+            out.append(PdoMapping(_FAMILY_RXPDO[fam], frame.cob_id, entries))
+        skip = self.mode_byte_offset(motor) - 2
+        out.append(PdoMapping(RXPDO_CONTROL, COB_CONTROLWORD,
+                              ((int(Obj.CONTROLWORD), 0, 16),) + _FILLERS[skip]
+                              + ((int(Obj.MODES_OF_OPERATION), 0, 8),)))
+        return tuple(out)
 
     def tx_mappings(self, motor: MotorSlot) -> tuple[PdoMapping, ...]:
         """TxPDO1..3 of Table J.7; the ones not in this plan are mapped but disabled."""
@@ -305,15 +453,24 @@ class PdoPlan:
     def motors_on_bus(self, bus: int) -> tuple[MotorSlot, ...]:
         return tuple(m for m in MOTORS_BY_INDEX if m.can_bus == bus)
 
-    def cycle_frames(self, bus: int) -> tuple[FrameBudget, ...]:
+    def command_cycle_frames(self, bus: int, modes=None) -> tuple[FrameBudget, ...]:
+        """The command frames and control word(s) one cycle sends on ``bus``."""
+        modes = self.modes if modes is None else normalise_modes(modes)
+        frames = self.command_frames if modes == self.modes else \
+            self.command_frames_for(modes)
+        out = [FrameBudget.of(f.cob_id, f.dlc) for f in frames if f.bus == bus]
+        out += [FrameBudget.of(COB_CONTROLWORD, self.controlword_dlc(bus))] * \
+            self.controlwords_for(modes)
+        return tuple(out)
+
+    def cycle_frames(self, bus: int, modes=None) -> tuple[FrameBudget, ...]:
         """The frames of one cycle on ``bus`` in the order they are queued."""
         if bus not in BUSES:
             raise ValueError(f"bus must be one of {BUSES}, got {bus}")
         frames = [FrameBudget.of(COB_SYNC, 0)]
         for m in self.motors_on_bus(bus):
             frames += [FrameBudget.of(tx.cob_id(m.node_id), tx.dlc) for tx in self.tx_pdos]
-        frames += [FrameBudget.of(f.cob_id, f.dlc) for f in self.command_frames if f.bus == bus]
-        frames += [FrameBudget.of(COB_CONTROLWORD, 2)] * self.controlwords_per_cycle
+        frames += self.command_cycle_frames(bus, modes)
         return tuple(frames)
 
     def budget(self, rate_hz: float, bitrate_bps: int = BITRATE_BPS) -> tuple[BusBudget, ...]:
@@ -334,13 +491,18 @@ class PdoPlan:
         return bitrate_bps / worst
 
     def describe(self) -> dict:
-        return {"name": self.name, "mode": self.mode.name.lower(),
+        counts = {m.name.lower(): self.modes.count(m) for m in PLAN_MODES if m in self.modes}
+        return {"name": self.name,
+                "mode": self.uniform_mode.name.lower() if self.uniform_mode else "mixed",
+                "motor_modes": counts,
+                "position_mode": self.position_mode.name.lower(),
                 "tx_pdos": [f"0x{tx.cob_base:03X}+node" for tx in self.tx_pdos],
                 "measurements": sorted(m.value for m in self.measurements),
                 "switched_off": sorted(m.value for m in Measurement
                                        if m not in self.measurements),
                 "command_frames": [f"0x{f.cob_id:03X}" for f in self.command_frames],
-                "controlwords_per_cycle": self.controlwords_per_cycle}
+                "controlwords_per_cycle": self.controlwords_per_cycle,
+                "controlword_dlc": {b: self.controlword_dlc(b) for b in BUSES}}
 
 
 PRESETS: dict[str, tuple[TxPdo, ...]] = {
@@ -350,5 +512,7 @@ PRESETS: dict[str, tuple[TxPdo, ...]] = {
 }
 
 
-__all__ = ["BUSES", "COB_CONTROLWORD", "BusBudget", "CommandFrame", "Measurement", "PRESETS",
-           "PdoMapping", "PdoPlan", "TxPdo", "tx_pdos_for"]
+__all__ = ["BUSES", "COB_CONTROLWORD", "COMMAND_MODES", "FAMILIES", "PLAN_MODES", "PRESETS",
+           "RXPDO_CONTROL", "BusBudget", "CommandFrame", "Measurement", "PdoMapping",
+           "PdoPlan", "TxPdo", "family_frames", "family_of", "normalise_modes", "tx_pdos_for",
+           "wire_mode"]

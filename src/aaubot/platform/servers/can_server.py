@@ -57,7 +57,6 @@ from aaubot.platform.shm.layout import (
     device_slot,
 )
 from aaubot.platform.shm.ring import CommandRingReader, RingCommand
-from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import AmplifierMode
 
@@ -96,7 +95,7 @@ class CanServer:
     """The CAN side of the platform on an attached segment and opened buses."""
 
     def __init__(self, segment: Segment, buses: dict[int, can.BusABC],
-                 config: CanServerConfig | None = None):
+                 config: CanServerConfig | None = None, commissioning=None):
         self.segment = segment
         self.config = config or CanServerConfig()
         flags = segment.read("flags")
@@ -110,16 +109,19 @@ class CanServer:
         self.read_window_s = self.config.lockstep_read_window_s if self.lockstep else \
             self.config.emulated_read_window_s
         rate = 1.0 / (self.read_window_s if self.wide_window else self.period_s)
-        self.driver = EposDriver(buses, DriverConfig(plan=self.plan, rate_hz=rate,
-                                                     watchdog_cycles=self.config.watchdog_cycles),
-                                 on_fault=self._on_fault)
+        from aaubot.platform.can.commissioning import Commissioning
+
+        self.commissioning = commissioning or Commissioning()
+        c = self.commissioning
+        self.driver = EposDriver(buses, DriverConfig(
+            plan=self.plan, rate_hz=rate, watchdog_cycles=self.config.watchdog_cycles,
+            gains=c.position_gains, velocity_gains=c.velocity_gains,
+            max_following_error_qc=c.max_following_error_qc), on_fault=self._on_fault)
         self.ring = CommandRingReader(segment)
         self.watch = MissCounter(N_MOTORS, self.config.watchdog_cycles)
         self.active = np.zeros(N_MOTORS, dtype=bool)
         for m in self.driver.motors:
             self.active[m.index] = True
-        self._frames_per_bus = {n: sum(1 for f in self.plan.command_frames if f.bus == n)
-                                + self.plan.controlwords_per_cycle for n in self.driver.links}
         self.actuator = np.zeros(1, ACTUATOR_DTYPE)[0]
         self.cycle = 0
         self.fault: str | None = None
@@ -152,8 +154,8 @@ class CanServer:
         """Configure every amplifier by SDO and enable them (DeviceError names the node)."""
         self.driver.configure()
         self.driver.start()
-        self._status(f"amplifiers enabled ({self.plan.mode.name.lower()} mode, plan "
-                     f"{self.plan.name})", ServerState.RUNNING)
+        self._status(f"amplifiers enabled (holding in {self.plan.position_mode.name.lower()} "
+                     f"mode, plan {self.plan.name})", ServerState.RUNNING)
 
     # ---- one cycle ---------------------------------------------------------------------
     def _publish(self, record) -> None:
@@ -194,7 +196,7 @@ class CanServer:
         cyc["period_s"] = self.period_s
         cyc["lockstep"] = self.lockstep
         cyc["safe_state"] = self.driver.safe
-        cyc["mode"] = int(self.plan.mode)
+        cyc["mode"] = int(self.plan.position_mode)  # per-motor modes: the command ring
         self.segment.write("cycle", cyc)
 
     def _command_wait(self, deadline: float | None) -> RingCommand | None:
@@ -231,22 +233,19 @@ class CanServer:
             self.actuator["applied_number"] = cmd.number
             self.actuator["applied_cycle"] = self.cycle
             return
-        if not np.all(modes == int(self.plan.mode)):
+        accepted = {int(m) for m in self.plan.accepted_modes}
+        if not all(int(m) in accepted for m in modes):
             self.actuator["rejected"] += 1
             return
         if self.driver.disabled:
             self.driver.enable_all()
+        try:
+            self.driver.set_command(modes, c.position_rad, c.velocity_rad_s, c.current_a)
+        except ValueError as exc:  # a non-finite set-point: keep the last command
+            log.warning("CAN server: command %d rejected: %s", cmd.number, exc)
+            self.actuator["rejected"] += 1
+            return
         self._last_command = cmd
-        if self.plan.mode is AmplifierMode.CURRENT:
-            self.driver.set_motor_currents(c.current_a)
-        else:
-            values = c.velocity_rad_s if self.plan.mode is AmplifierMode.VELOCITY \
-                else c.position_rad
-            joint = np.zeros(N_JOINTS)
-            for m in MOTORS_BY_INDEX:
-                if m.unit == 1:
-                    joint[m.joint.index] = values[m.index]
-            self.driver.set_joint_setpoints(joint)
         self.actuator["applied_number"] = cmd.number
         self.actuator["applied_cycle"] = self.cycle
 
@@ -280,8 +279,9 @@ class CanServer:
         self.actuator["tail"] = self.ring.tail
         if not d.safe:
             d.send_commands()
-            for n, frames in self._frames_per_bus.items():
-                self.actuator["frames"][n - 1] += frames
+            for n in d.links:
+                self.actuator["frames"][n - 1] += len(self.plan.command_cycle_frames(
+                    n, d.sent_modes))
         self.segment.write("actuator", self.actuator)
         if d.safe:
             self._write_cycle(time.monotonic_ns())
@@ -349,6 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shm", required=True)
     p.add_argument("--bus", action="append", default=[], metavar="N=IFACE:CHANNEL",
                    help="CAN bus N (1..5, Table K.1), e.g. 1=pcan:PCAN_USBBUS1")
+    p.add_argument("--commissioning", default=None, metavar="JSON",
+                   help="the amplifiers' SDO commissioning (0x60FB, 0x60F9, 0x6065) as "
+                        "Commissioning JSON; default: seed Table 7.1, V2, 2000 qc")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="can-server: %(message)s")
     try:
@@ -357,7 +360,10 @@ def main(argv: list[str] | None = None) -> int:
         if not specs:
             raise DeviceError("no CAN bus given (--bus N=IFACE:CHANNEL)")
         buses = {n: open_can_bus(s) for n, s in specs.items()}
-        server = CanServer(seg, buses)
+        from aaubot.platform.can.commissioning import Commissioning
+
+        server = CanServer(seg, buses, commissioning=None if args.commissioning is None
+                           else Commissioning.from_json(args.commissioning))
         server.start()
     except AaubotError as exc:
         print(f"can-server: error: {exc}", file=sys.stderr, flush=True)

@@ -46,6 +46,7 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import replace
 
 import can
 import canopen
@@ -198,6 +199,7 @@ class LockstepEmulation:
         self._stop = threading.Event()
         self._control_request = 0
         self.fault_log: list[str] = []
+        self._commissioned: list[tuple | None] = [None] * N_MOTORS
 
     # ---- serial devices ----------------------------------------------------------------
     def _start_serial(self) -> None:
@@ -305,6 +307,7 @@ class LockstepEmulation:
                     emu.advance_to(pre)
             demands = [b.demand if self.emulators[k].network is not None else None
                        for k, b in enumerate(self.backends)]
+            self._apply_commissioning(demands)
             self.robot.write(command_from_demands(demands))
             self.robot.step()
             self.steps += 1
@@ -318,6 +321,30 @@ class LockstepEmulation:
         for number, msg in sorted(self._pending_sync.items()):
             self.networks[number].notify(COB_SYNC, msg.data, self.model_time_s)
         self._pending_sync.clear()
+
+    def _apply_commissioning(self, demands: list[AmplifierDemand | None]) -> None:
+        """The regulator parameters each EPOS was commissioned with by SDO (0x60FB, 0x60F9)
+        become those of the virtual robot's amplifier behind it: the emulated loops run
+        what the driver wrote, as real amplifiers would (equal to the in-process robot's
+        when the driver commissions the walk's values)."""
+        amps = getattr(self.robot, "amplifiers", None)
+        if amps is None:
+            return
+        from aaubot.platform.can.commissioning import position_gains_si, velocity_gains_si
+
+        for k, d in enumerate(demands):
+            if d is None:
+                continue
+            key = (d.gains, d.velocity_gains)
+            if self._commissioned[k] == key:
+                continue
+            amp = amps[k]
+            base = amp.config.position_gains
+            amp.set_position_gains(position_gains_si(base, d.gains))
+            # the amplifier reads its velocity PI from its config every tick
+            amp.config = replace(amp.config, velocity_gains=velocity_gains_si(d.velocity_gains),
+                                 position_gains=position_gains_si(base, d.gains))
+            self._commissioned[k] = key
 
     def poll(self, timeout_s: float = 0.05) -> bool:
         """Deliver one received frame (False on timeout)."""
@@ -424,11 +451,25 @@ def _pid() -> int:
 
 # ---- the emulation process ---------------------------------------------------------------
 
-def build_robot(seed: int, period_s: float, q0_deg: list[float] | None):
-    from aaubot.sim.robot import SimConfig, VirtualRobot
+def build_robot(seed: int, period_s: float, q0_deg: list[float] | None,
+                spec_path: str | None = None):
+    """The virtual robot: the run's :class:`~aaubot.platform.servers.simspec.SimSpec` (from
+    ``spec_path``: the walk's SimConfig, description and floor friction) or the default
+    robot with ``seed``; its control period must be the segment's."""
+    from aaubot.errors import ConfigError
+    from aaubot.platform.servers.simspec import SimSpec
+    from aaubot.sim.robot import SimConfig
 
     q0 = None if q0_deg is None else np.radians(np.asarray(q0_deg, dtype=float))
-    return VirtualRobot(SimConfig(control_period_s=period_s, seed=seed), q0)
+    if spec_path is None:
+        spec = SimSpec(SimConfig(control_period_s=period_s, seed=seed))
+    else:
+        with open(spec_path, encoding="utf-8") as fh:
+            spec = SimSpec.from_json(fh.read())
+    if abs(spec.config.control_period_s - period_s) > 1e-12:
+        raise ConfigError(f"simulator period {spec.config.control_period_s} s differs from "
+                          f"the platform's {period_s} s")
+    return spec.build_robot(q0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -441,11 +482,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bus", action="append", default=[], metavar="N=IFACE:CHANNEL",
                    help="the emulator side of CAN bus N (1..5)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sim-spec", default=None, metavar="FILE",
+                   help="the virtual robot's SimSpec JSON (SimConfig, description, floor "
+                        "friction); default: SimConfig(seed=--seed)")
     p.add_argument("--q0-deg", default=None, help="initial pose, 19 comma-separated deg")
     p.add_argument("--no-serial", action="store_true")
     p.add_argument("--can-server", action="store_true",
                    help="also run the CAN server here, on python-can virtual buses sharing "
                         "the --bus channels (--can-transport inprocess, M4)")
+    p.add_argument("--commissioning", default=None, metavar="JSON",
+                   help="with --can-server: the amplifiers' SDO commissioning (0x60FB, "
+                        "0x60F9, 0x6065) as Commissioning JSON")
     p.add_argument("--can-hub", action="store_true",
                    help="host the five buses as a loopback CAN hub on 127.0.0.1 (bit-timed, "
                         "aaubot.platform.can.hub) for a CAN server in another process; "
@@ -468,8 +515,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         buses = {n: open_can_bus(s) for n, s in specs.items()}
     q0 = None if args.q0_deg is None else [float(v) for v in args.q0_deg.split(",")]
-    emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0), seg,
-                            serial=not args.no_serial)
+    emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0, args.sim_spec),
+                            seg, serial=not args.no_serial)
     emu.publish()
     print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path,
                       "can_hub_port": None if hub is None else hub.port}), flush=True)
@@ -488,7 +535,10 @@ def main(argv: list[str] | None = None) -> int:
 
             host_buses = {n: open_can_bus(s) for n, s in specs.items()}
             try:
-                server = CanServer(seg, host_buses)
+                from aaubot.platform.can.commissioning import Commissioning
+
+                server = CanServer(seg, host_buses, commissioning=None if args.commissioning
+                                   is None else Commissioning.from_json(args.commissioning))
                 server.start()
             except AaubotError as exc:
                 print(f"can-server: error: {exc}", file=sys.stderr, flush=True)

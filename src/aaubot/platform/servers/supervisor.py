@@ -95,6 +95,7 @@ class Platform:
     fts_paths: list[str] = field(default_factory=list)
     imu_path: str | None = None
     _closed: bool = False
+    _temp_files: list[str] = field(default_factory=list)
 
     # ---- start ---------------------------------------------------------------------------
     @classmethod
@@ -154,10 +155,24 @@ class Platform:
         raise DeviceError(f"{child.name} stopped during start-up (exit {code}): {why}")
 
     def _start_children(self, config) -> None:
+        from aaubot.platform.can.commissioning import Commissioning, commissioning_from_amplifier
+
         n = self.name
         args = [f"--shm={n}", f"--seed={config.seed}"]
         if config.q0_deg is not None:
             args.append("--q0-deg=" + ",".join(f"{v:.9g}" for v in config.q0_deg))
+        spec = getattr(config, "sim", None)
+        commissioning = getattr(config, "commissioning", None)
+        if spec is not None:  # the run's virtual robot, serialised for the emulation
+            fd, path = tempfile.mkstemp(prefix=f"aaubot-{n}-sim-", suffix=".json")
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(spec.to_json())
+            self._temp_files.append(path)
+            args.append(f"--sim-spec={path}")
+            if commissioning is None:  # the amplifiers get what the simulation runs
+                commissioning = commissioning_from_amplifier(spec.config.amplifier)
+        commissioning = commissioning or Commissioning()
+        commission = f"--commissioning={commissioning.to_json()}"
         transport = getattr(config, "can_transport", "inprocess")
         if transport == "hub":
             # the emulation hosts the five buses (loopback hub, 127.0.0.1 TCP); the CAN
@@ -167,12 +182,13 @@ class Platform:
             paths = self._read_first_line(emu, config.start_timeout_s)
             port = int(paths["can_hub_port"])
             self._spawn("CAN server", ServerRole.CAN, _python_module(
-                "aaubot.platform.servers.can_server", f"--shm={n}",
+                "aaubot.platform.servers.can_server", f"--shm={n}", commission,
                 *[f"--bus={b}=hub:127.0.0.1:{port}/{b}" for b in range(1, 6)]), False)
         elif transport == "inprocess":
             buses = [f"--bus={b}=virtual:aaubot-{n}-{b}" for b in range(1, 6)]
             emu = self._spawn("emulation+CAN server", ServerRole.CAN, _python_module(
-                "aaubot.platform.servers.emulation", *args, *buses, "--can-server"), True)
+                "aaubot.platform.servers.emulation", *args, *buses, "--can-server",
+                commission), True)
             paths = self._read_first_line(emu, config.start_timeout_s)
         else:
             raise ConfigError(f"CAN transport {transport!r}: expected 'inprocess' or 'hub'")
@@ -258,6 +274,11 @@ class Platform:
                 child.proc.stdout.close()
             try:
                 os.unlink(child.log_path)
+            except OSError:
+                pass
+        for path in self._temp_files:
+            try:
+                os.unlink(path)
             except OSError:
                 pass
         self.segment.close()

@@ -50,6 +50,14 @@ from aaubot.control.lqg import dlqr, kalman_gain, refi
 from aaubot.control.phase_observer import PhaseObserver, PhaseObserverConfig
 from aaubot.control.posture import MOTOR_JOINT
 from aaubot.control.reference import ReferenceSample, Trajectory
+from aaubot.control.strategy_a_schedule import (
+    DSP,
+    SSP_L,
+    SSP_R,
+    Design,
+    DesignWeights,
+    GainSchedule,
+)
 from aaubot.control.zmp_estimator import ZmpEstimator, ZmpEstimatorConfig
 from aaubot.errors import ConfigError
 from aaubot.robot.description import MOTORS, default_description
@@ -82,6 +90,13 @@ class StrategyAConfig:
     reference_filter_s: float = 0.0
     gravity_feedforward: bool = True
     operating_point: str = "start"  # "start": the reference's first pose; "zero" (Fig. 7.4)
+    dsp_model: str = "flat_feet"  # "flat_feet" (closed chain, scheduled, KA1) | "blend" (5.31)
+    knot_spacing_deg: float = 2.0
+    knot_share_step: float = 0.2
+    dsp_kalman_q_position: float = 1e-12  # DSP designs: Kalman process noise, angles
+    dsp_kalman_q_velocity: float = 1e-3  # ... and rates
+    dsp_force_gain_per_s: float = 10.0  # integral gain of the front-foot wrench loop (DSP)
+    dsp_share_feedback: bool = True  # split the feedback's ground-wrench change by the share
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -99,7 +114,33 @@ class StrategyAConfig:
                    blend if isinstance(blend, str) else float(blend),
                    float(d["flat_foot_stiffness_nm_per_rad"]), float(d["max_integral_rad_s"]),
                    float(d["reference_filter_s"]), bool(d["gravity_feedforward"]),
-                   str(d["operating_point"]))
+                   str(d["operating_point"]), _choice(d, "dsp_model", ("flat_feet", "blend")),
+                   float(d.get("knot_spacing_deg", 2.0)), float(d.get("knot_share_step", 0.2)),
+                   float(d.get("dsp_kalman_q_position", 1e-12)),
+                   float(d.get("dsp_kalman_q_velocity", 1e-3)),
+                   float(d.get("dsp_force_gain_per_s", 10.0)),
+                   bool(d.get("dsp_share_feedback", True)))
+
+
+def _choice(d: dict, key: str, allowed: tuple[str, ...]) -> str:
+    v = str(d.get(key, allowed[0]))
+    if v not in allowed:
+        raise ConfigError(f"control.strategy_a.{key} must be one of {', '.join(allowed)}, "
+                          f"not {v!r}")
+    return v
+
+
+def design_weights(cfg: StrategyAConfig) -> dict[str, DesignWeights]:
+    """Weights of the scheduled designs: eq. 7.8-7.9 times the scales; SSP-L the mirror of
+    SSP-R; the double support the mean of the two (KA1)."""
+    q_r, r_r = SEED_Q * cfg.q_scale, SEED_R * cfg.r_scale
+    q_l = np.concatenate([q_r[:N_JOINTS][MIRROR], q_r[N_JOINTS:][MIRROR]])
+    r_l = r_r[MIRROR]
+    ssp = lambda q, r: DesignWeights(q, r[ACT], cfg.integral_weight,  # noqa: E731
+                                     cfg.kalman_q, cfg.kalman_r, cfg.kalman_q)
+    dsp = DesignWeights((q_r + q_l) / 2, ((r_r + r_l) / 2)[ACT], cfg.integral_weight,
+                        cfg.dsp_kalman_q_position, cfg.kalman_r, cfg.dsp_kalman_q_velocity)
+    return {SSP_R: ssp(q_r, r_r), SSP_L: ssp(q_l, r_l), DSP: dsp}
 
 
 class SupportLQG:
@@ -189,6 +230,14 @@ class StrategyA:
         self.phase_observer = PhaseObserver(PhaseObserverConfig.from_dict(cfg["phase_observer"]))
         self.sides = {s: SupportLQG(s, self.cfg, self.period_s, self._theta0)
                       for s in ("left", "right")}
+        self._weights = design_weights(self.cfg)
+        from aaubot.dynamics.rigid import PinnedToeDynamics
+
+        self._ssp_dyn = {}
+        for side, toe in (("left", Joint.LEFT_TOE), ("right", Joint.RIGHT_TOE)):
+            dyn = PinnedToeDynamics(side)
+            dyn.toe_stiffness[toe.index] = self.cfg.flat_foot_stiffness_nm_per_rad
+            self._ssp_dyn[side] = dyn
         desc = default_description()
         n_of = np.array([desc.joint(s.joint).n_motors for s in MOTORS_BY_INDEX])
         ktg = np.array([MOTORS[desc.joint(s.joint).motor].torque_constant_nm_per_a
@@ -212,8 +261,96 @@ class StrategyA:
             s.reset()
         self.u = self.sides["left"].u0.copy() * 0.5 + self.sides["right"].u0.copy() * 0.5
         self._r = None  # the prefiltered reference of the 17 actuated joints
+        self._rf = None  # the prefiltered reference of all 19 joints (flat_feet)
         self.rho = 0.5
         self.diag = self._Diag(phase=self.phase_observer.phase)
+        if self.cfg.dsp_model == "flat_feet":
+            from aaubot.control.reference import standing
+
+            tr = reference if reference is not None else standing(1.0, self._theta0,
+                                                                  self.period_s)
+            self.schedule = GainSchedule(tr, self._weights, self.period_s,
+                                         self.cfg.flat_foot_stiffness_nm_per_rad,
+                                         self.cfg.knot_spacing_deg, self.cfg.knot_share_step,
+                                         self.cfg.dsp_share_feedback)
+            self.design = self.schedule.design(0)
+            self.u = self._feedforward(self.design, tr.q_rad[0], 0)
+            self._th_hat = None
+            self._thd_hat = np.zeros(N_JOINTS)
+            self._z = np.zeros(N_JOINTS)
+            self._w_int = np.zeros(6)
+
+    def _feedforward(self, d: Design, r_full: np.ndarray, k: int) -> np.ndarray:
+        """Steady torque (17,) at the reference pose: the support model's gravity torque in
+        single support, the flat-feet static torque with the planned load split in double
+        support (:mod:`aaubot.dynamics.closed_chain_linear`)."""
+        from aaubot.dynamics.linear import operating_torque_nm
+
+        if d.kind == DSP:
+            ch = self.schedule.chain
+            r = r_full.copy()
+            r[[t.index for t in TOES]] = 0.0
+            w = ch.load_split_wrench(r, self.schedule.front_share(k))
+            self._w_des = w
+            return ch.static_torque_nm(r, w)
+        dyn = self._ssp_dyn["left" if d.kind == SSP_L else "right"]
+        return operating_torque_nm(dyn, r_full, ACTUATED)[ACT]
+
+    def _front_wrench_measured(self, snap: SensorSnapshot, body) -> np.ndarray:
+        """Floor wrench on the chain's front (right) foot about its sole frame origin, foot
+        axes, from its FTS (the foot below the sensor in equilibrium, as in
+        :mod:`aaubot.control.zmp_estimator`)."""
+        from aaubot.control.zmp_estimator import G_VEC
+
+        foot = body.feet[self.schedule.chain.front]
+        w = snap.fts_right if self.schedule.chain.front == "right" else snap.fts_left
+        R = foot.rotation
+        g_loc = R.T @ (self.estimator.foot_mass_kg * G_VEC)
+        s_loc = R.T @ (foot.fts_position_m - foot.sole_position_m)
+        c_loc = R.T @ (foot.com_position_m - foot.sole_position_m)
+        f = np.asarray(w.force_n, float) - g_loc
+        m = np.asarray(w.moment_nm, float) - np.cross(c_loc - s_loc, g_loc)
+        return np.concatenate([f, m + np.cross(s_loc, f)])
+
+    def _update_scheduled(self, theta: np.ndarray, ref: ReferenceSample,
+                          snap: SensorSnapshot | None = None, body=None) -> np.ndarray:
+        """One tick of the scheduled LQG (module docstring of ``strategy_a_schedule``)."""
+        T, tau_f = self.period_s, self.cfg.reference_filter_s
+        r, rd = ref.q_rad.astype(float), ref.qd_rad_s.astype(float)
+        if self._rf is None:
+            self._rf = r.copy()
+        # prefilter that passes ramps: r_f' = r' + (r - r_f) / tau (steps are smoothed)
+        rd_f = rd + (r - self._rf) / tau_f if tau_f > 0 else rd
+        self._rf = self._rf + T * rd_f if tau_f > 0 else r.copy()
+        r_f = self._rf
+        d = self.schedule.design(ref.index)
+        self.design = d
+        nr = d.n_coord
+        if self._th_hat is None:
+            self._th_hat = theta.copy()
+        x = np.concatenate([d.N.T @ (self._th_hat - d.theta0), d.N.T @ self._thd_hat])
+        pred = d.Phi @ x + d.Gamma @ (self.u - d.u0)
+        y = d.N.T @ (theta - d.theta0)
+        x = pred + d.K @ (y - pred[:nr])
+        self._th_hat = d.theta0 + d.N @ x[:nr]
+        self._thd_hat = d.N @ x[nr:]
+        e = r_f - theta
+        e[[t.index for t in TOES]] = 0.0
+        self._z = np.clip(self._z + T * (d.Hz.T @ (d.Hz @ e)), -self.cfg.max_integral_rad_s,
+                          self.cfg.max_integral_rad_s)
+        dx = np.concatenate([d.N.T @ (self._th_hat - r_f), d.N.T @ (self._thd_hat - rd_f)])
+        u_fb = -d.L @ dx - d.Li @ (d.Hz @ self._z)
+        if d.wrench_filter is not None:
+            u_fb = d.wrench_filter @ u_fb
+        u = self._feedforward(d, r_f, ref.index) + u_fb
+        kf = self.cfg.dsp_force_gain_per_s
+        if d.kind == DSP and kf > 0 and snap is not None:
+            e = self._w_des - self._front_wrench_measured(snap, body)
+            self._w_int = self._w_int + T * kf * e
+            u = u + d.wrench_map @ self._w_int
+        else:
+            self._w_int = np.zeros(6)
+        return u
 
     def _rho(self, zmp, body) -> float:
         b = self.cfg.dsp_blend
@@ -237,6 +374,11 @@ class StrategyA:
             if not np.isfinite(theta[t.index]):
                 theta[t.index] = body.feet[side].toe_rad
         theta = np.where(np.isfinite(theta), theta, ref.q_rad)
+        if self.cfg.dsp_model == "flat_feet":
+            u = np.clip(self._update_scheduled(theta, ref, snap, body), -self._tau_max,
+                        self._tau_max)
+            self.u, self.rho = u, 1.0 - self.schedule.front_share(ref.index)
+            return self._propose(u, ref, body, zmp, phase)
         rho = self._rho(zmp, body)
         if not phase.is_double_support:  # single support: that side's controller only
             rho = 1.0 if phase.side == "left" else 0.0
@@ -252,6 +394,9 @@ class StrategyA:
         u_r = self.sides["right"].update(theta, r_act, self.u, r_full)
         u = np.clip(rho * u_l + (1.0 - rho) * u_r, -self._tau_max, self._tau_max)
         self.u, self.rho = u, rho
+        return self._propose(u, ref, body, zmp, phase)
+
+    def _propose(self, u, ref, body, zmp, phase) -> Proposal:
         p = self.proposal
         p.position_rad[:] = ref.q_rad[MOTOR_JOINT]
         p.velocity_rad_s[:] = 0.0

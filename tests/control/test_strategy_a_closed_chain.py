@@ -1,0 +1,97 @@
+"""Flat-feet double support (KA1): the reduced linear model, the static torque and the
+torque maps, checked against the constrained (KKT) dynamics."""
+
+import numpy as np
+import pytest
+
+from aaubot.dynamics.closed_chain_linear import (
+    N_DOF,
+    FlatFeetChain,
+    linearize_flat_feet,
+    linearize_flat_feet_fd,
+)
+from aaubot.robot.joints import Joint
+
+
+@pytest.fixture(scope="module")
+def bent():
+    """A bent-knee double-support pose (both soles flat): the static gait's start pose
+    shape -- knees 36 deg, ankles and hips compensating, waist pitch 22 deg."""
+    q = np.zeros(19)
+    for j, v in ((Joint.RIGHT_ANKLE_PITCH, 14.1), (Joint.RIGHT_KNEE_PITCH, -36.0),
+                 (Joint.RIGHT_HIP_PITCH, 4.4 + 17.5), (Joint.LEFT_HIP_PITCH, -4.4 - 17.5),
+                 (Joint.LEFT_KNEE_PITCH, 36.0), (Joint.LEFT_ANKLE_PITCH, -14.1),
+                 (Joint.WAIST_PITCH, 22.0)):
+        q[j.index] = np.radians(v)
+    return FlatFeetChain("left"), q
+
+
+def test_static_torque_is_an_equilibrium_of_the_constrained_dynamics(bent):
+    ch, q = bent
+    for share in (0.0, 0.4, 1.0):
+        w = ch.load_split_wrench(q, share)
+        a, lam = ch.forward_dynamics(q, np.zeros(19), ch.static_torque_nm(q, w))
+        # at rest with the static torque nothing accelerates (rounding of a 27 x 27 solve)
+        assert np.abs(a).max() < 1e-9
+        # the KKT multiplier on the front sole is the wrench that was asked for (same rounding)
+        np.testing.assert_allclose(lam[:6], w, atol=1e-7)
+        # the front foot carries its share of the weight (N): m g share
+        assert lam[2] == pytest.approx(share * ch.mass_kg * 9.81, rel=1e-9)
+
+
+def test_reduced_linear_model_matches_finite_differences_of_the_kkt_dynamics(bent):
+    ch, q = bent
+    w = ch.load_split_wrench(q, 0.5)
+    lin = linearize_flat_feet(ch, q, w)
+    fd = linearize_flat_feet_fd(ch, q, w, eps=1e-6)
+    assert lin.N.shape == (19, N_DOF) and lin.A.shape == (2 * N_DOF, 2 * N_DOF)
+    # central differences with eps = 1e-6: truncation ~eps^2 * |f'''| and rounding
+    # ~1e-16 / eps * |f| ~ 1e-8 relative; 1e-6 of the largest entry leaves a margin of 100
+    np.testing.assert_allclose(lin.A, fd.A, atol=1e-6 * np.abs(fd.A).max())
+    np.testing.assert_allclose(lin.B, fd.B, atol=1e-6 * np.abs(fd.B).max())
+    # the admissible motions keep both soles flat: N lies in the constraint's kernel
+    Jc, _ = ch.constraint(q, np.zeros(19))
+    assert np.abs(Jc @ lin.N).max() < 1e-12
+
+
+def test_geometric_stiffness_of_the_load_matters(bent):
+    """The same pose with a different load split gives a different linear model (the
+    load turning with the front foot): the term a blend of SSP models cannot have."""
+    ch, q = bent
+    a0 = linearize_flat_feet(ch, q, ch.load_split_wrench(q, 0.0)).A
+    a1 = linearize_flat_feet(ch, q, ch.load_split_wrench(q, 1.0)).A
+    assert np.abs(a1 - a0).max() > 0.01 * np.abs(a0).max()
+
+
+def test_wrench_map_moves_nothing_and_sets_the_front_wrench(bent):
+    ch, q = bent
+    u0 = ch.static_torque_nm(q, ch.load_split_wrench(q, 0.5))
+    a0, lam0 = ch.forward_dynamics(q, np.zeros(19), u0)
+    Wm = ch.wrench_map(q)
+    dw = np.array([5.0, -3.0, 40.0, 2.0, -4.0, 1.0])
+    a1, lam1 = ch.forward_dynamics(q, np.zeros(19), u0 + Wm @ dw)
+    assert np.abs(a1 - a0).max() < 1e-9  # no motion (rounding)
+    np.testing.assert_allclose(lam1[:6] - lam0[:6], dw, atol=1e-7)
+
+
+def test_share_filter_keeps_the_motion_and_splits_the_wrench_change(bent):
+    ch, q = bent
+    share = 0.3
+    P = ch.share_filter(q, share)
+    u0 = ch.static_torque_nm(q, ch.load_split_wrench(q, 0.5))
+    rng = np.random.default_rng(7)
+    du = rng.normal(0.0, 2.0, 17)
+    a_raw, _ = ch.forward_dynamics(q, np.zeros(19), u0 + du)
+    a_f, lam_f = ch.forward_dynamics(q, np.zeros(19), u0 + P @ du)
+    _, lam0 = ch.forward_dynamics(q, np.zeros(19), u0)
+    np.testing.assert_allclose(a_f, a_raw, atol=1e-8)  # same motion (rounding)
+    # vertical: the front foot takes `share` of the change of the total vertical force,
+    # which is the total mass times the CoM's vertical acceleration
+    import pinocchio as pin
+
+    d = ch.dyn
+    Ag = pin.computeCentroidalMap(d.model, d.data, d.q(q))[:, d.v_index]
+    dF = Ag @ a_f
+    R = ch.sole_placement(q, "right").rotation
+    dfz_front = (R @ (lam_f[:3] - lam0[:3]))[2]
+    assert dfz_front == pytest.approx(share * dF[2], rel=1e-6, abs=1e-6)

@@ -58,15 +58,43 @@ def _plan_args(p: argparse.ArgumentParser, default_plan: str = "seed") -> None:
                         "every measurement once (0x180+0x280); position_velocity = 0x180 "
                         f"only (current and potentiometer off). Default {default_plan}")
     p.add_argument("--mode", default="position",
-                   choices=["position", "velocity", "current", "profile_position"],
-                   help="command mode: Tables J.2 (position), J.1 (velocity), J.3 (current); "
-                        "profile_position uses J.2 with two control words. Default position")
+                   choices=["position", "velocity", "current", "profile_position",
+                            "strategy_b", "strategy_a"],
+                   help="command mode(s): Tables J.2 (position), J.1 (velocity), J.3 "
+                        "(current); profile_position uses J.2 with two control words; "
+                        "strategy_b / strategy_a: the per-motor modes of that controller's "
+                        "default configuration (B: posture masters velocity, dual-joint "
+                        "slaves and torso current; A: all current). Default position")
+
+
+def strategy_modes(name: str) -> tuple:
+    """Per-motor modes (23, Table K.1) the default configuration of control strategy
+    ``"B"`` or ``"A"`` commands (from the controller's own defaults, aaubot.control)."""
+    from aaubot.control.config import load_defaults
+    from aaubot.robot.wiring import N_MOTORS
+    from aaubot.robotio.interface import AmplifierMode
+
+    if name == "A":  # strategy A: full-model LQG, every motor current (seed 7.2)
+        return (AmplifierMode.CURRENT,) * N_MOTORS
+    from aaubot.control.posture import PostureConfig, PostureController
+    from aaubot.control.strategy_b import TORSO_MOTORS
+
+    cfg = load_defaults()
+    posture = PostureController(PostureConfig.from_dict(cfg["posture"], cfg["load_sharing"]),
+                                float(cfg["loop"]["period_s"]))
+    modes = posture.mode.copy()
+    if cfg["torso"]["enabled"]:
+        modes[TORSO_MOTORS] = int(AmplifierMode.CURRENT)
+    return tuple(AmplifierMode(int(m)) for m in modes)
 
 
 def _plan_of(args):
     from aaubot.platform.can.plan import PdoPlan
     from aaubot.robotio.interface import AmplifierMode
 
+    if args.mode.startswith("strategy_"):
+        plan = PdoPlan.preset(args.plan, strategy_modes(args.mode[-1].upper()))
+        return plan
     return PdoPlan.preset(args.plan, AmplifierMode[args.mode.upper()])
 
 
@@ -152,7 +180,9 @@ def _cmd_bus_budget(args) -> int:
     if args.json:
         print_json(out)
         return 0
-    print(f"PDO plan {plan.name} ({plan.mode.name.lower()} mode) at {args.rate:g} Hz, "
+    print(f"PDO plan {plan.name} ({plan.describe()['mode']} mode"
+          f"{': ' + str(plan.describe()['motor_modes']) if plan.uniform_mode is None else ''}"
+          f") at {args.rate:g} Hz, "
           f"1 Mbit/s, worst-case stuffing:")
     for b in budgets:
         print(f"  bus {b.bus}: {b.frames_per_cycle:3d} frames, {b.bits_per_cycle_worst:5d} bits "

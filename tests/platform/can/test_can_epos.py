@@ -274,3 +274,61 @@ def test_current_mode_sends_mean_current_of_dual_joint():
     knee_ma = struct.unpack("<hhh", frames[-1].data)[0]
     assert knee_ma == 300  # mean of 0.2 A and 0.4 A (Table J.3: one current per joint)
     assert all(p.emulators[m.node_id]._current_setting_ma == 300 for m in knee)
+
+
+def _cycle(p) -> None:
+    p.driver.begin_cycle()
+    p.scheduler.run_until(p.scheduler.now + 0.002)
+    p.driver.end_cycle()
+    p.driver.send_commands()
+    p.scheduler.run_until(p.scheduler.now + 0.002)
+
+
+def test_mixed_modes_and_a_mode_switch_never_run_a_stale_setpoint():
+    # bus 4: left knee (dual), left ankle pitch (dual), left ankle roll
+    bus4 = [m for m in MOTORS_BY_INDEX if m.can_bus == 4]
+    modes = [AmplifierMode.CURRENT if m.unit == 2 else AmplifierMode.VELOCITY
+             for m in MOTORS_BY_INDEX]  # strategy B's default shape (K3)
+    plan = PdoPlan.preset("all", tuple(modes))
+    p = EmulatedCanPlatform(plan, 250.0, realtime=False, buses=(4,), trace=True)
+    p.bring_up()
+    z = np.zeros(23)
+    try:
+        emus = {m.index: p.emulators[m.node_id] for m in bus4}
+        assert all(e.mode is AmplifierMode.POSITION for e in emus.values())  # holding
+        vel, cur = z.copy(), z.copy()
+        for m in bus4:
+            vel[m.index] = 0.01 * (1 + m.index % 3)  # rad/s, joint side
+            cur[m.index] = 0.123 if m.unit == 2 else 0.0
+        p.driver.set_command(tuple(modes), z, vel, cur)
+        _cycle(p)
+        for m in bus4:
+            e = emus[m.index]
+            u = joint_units(m.joint)
+            if m.unit == 2:  # the slave: current mode, the slot of its joint in 0x404
+                assert e.mode is AmplifierMode.CURRENT
+                assert e._current_setting_ma == u.current_ma(0.123)
+            else:
+                assert e.mode is AmplifierMode.VELOCITY
+                assert e._velocity_setting_rpm == u.velocity_rpm(vel[m.index])
+        sent = [r.arbitration_id for r in p.system.buses[4].trace]
+        assert 0x207 in sent and 0x208 in sent and 0x404 in sent and 0x307 not in sent
+        # the supervisor's hold: every motor to POSITION on the measured angle, one cycle
+        n_before = len(p.system.buses[4].trace)
+        hold = np.array([joint_units(m.joint).position_rad(int(p.driver.position_qc[m.index]))
+                         for m in MOTORS_BY_INDEX]) + 1e-4  # a target off the last demand
+        p.driver.set_command(AmplifierMode.POSITION, hold, z, z)
+        _cycle(p)
+        frames = [r for r in p.system.buses[4].trace[n_before:]
+                  if r.arbitration_id in (0x307, 0x308, 0x501)]
+        # J.2 set-points before the control frame whose mode bytes switch the amplifiers
+        assert [r.arbitration_id for r in frames] == [0x307, 0x308, 0x501]
+        assert list(frames[-1].data[2:]) == [0xFF] * 5  # -1 = position mode, each node
+        for m in bus4:
+            e = emus[m.index]
+            assert e.mode is AmplifierMode.POSITION
+            assert e._position_setting_qc == joint_units(m.joint).position_qc(hold[m.index])
+        assert p.driver.mode_switches == 2  # hold -> mixed -> position
+        assert not p.driver.safe and not any(e._fault_code for e in emus.values())
+    finally:
+        p.close()

@@ -266,7 +266,10 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         previous_qc = qc
         # The ramp advances per cycle run (Simulink time k * T, seed 4.2), so a host stall
         # that skips cycle slots never turns into a set-point jump.
-        drv.set_joint_setpoints(command(len(sync_times) * period))
+        q = command(len(sync_times) * period)
+        motor_q = np.array([q[m.joint.index] for m in MOTORS_BY_INDEX])
+        z = np.zeros(len(MOTORS_BY_INDEX))  # velocity / current motors: 0 rad/s, 0 A
+        drv.set_command(drv.plan.modes, motor_q, z, z)
         drv.send_commands()
         k_slot += 1
         if realtime:

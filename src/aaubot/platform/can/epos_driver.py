@@ -7,15 +7,17 @@ EDS, NMT master, PDO maps written with ``canopen``'s ``PdoMap.save``).
 
 Start-up (pre-operational, by SDO; seed 4.6.1): disable, mode of operation (0x6060), the
 PDO plan's mappings (0x1400-0x1A03, transmission type 1 for the TxPDOs), position-loop
-gains (0x60FB, seed Table 7.1), current limits (0x6410, deviation D7), software position
-limits (0x607D, Table 5.3), following-error window (0x6065, default 2000 qc = the seed's
-"2000 ticks", 7.5), profile parameters; then NMT start and shutdown -> enable through the
-control word PDO 0x501.
+gains (0x60FB, seed Table 7.1), velocity gains (0x60F9, P3), current limits (0x6410,
+deviation D7), software position limits (0x607D, Table 5.3), following-error window
+(0x6065, default 2000 qc = the seed's "2000 ticks", 7.5), profile parameters; then NMT
+start and shutdown -> enable through the control word PDO 0x501.
 
 The cycle (seed 3.2.4, Fig. 4.9): SYNC on every bus -> TxPDOs (Table J.7) arrive -> the
-RxPDO commands (J.1-J.3) -> the control word (J.4).  A sample counts only if its TxPDO
-arrived after that cycle's SYNC was on the bus and before the read deadline (the latest
-moment that still leaves the bus time for the command frames).
+RxPDO commands (J.1-J.3, the frames of the modes in use) -> the control word with one mode
+byte per amplifier (J.4, deviation P1: modes are per motor and switch with their
+set-points).  A sample counts only if its TxPDO arrived after that cycle's SYNC was on
+the bus and before the read deadline (the latest moment that still leaves the bus time
+for the command frames).
 
 Faults (DESIGN.md: degrade to a safe state, never crash with amplifiers enabled): an EMCY
 (0x8611 following error, 0x8210 PDO length, ...), an SDO timeout or abort during

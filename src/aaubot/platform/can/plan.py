@@ -14,10 +14,12 @@ One cycle on each of the five buses (seed 3.2.4, Fig. 4.9):
    0x380+node   position (I32), current (I16), pot (I16)      8
    ===========  ======================================  ==========
 
-3. the command RxPDOs of the active mode (Tables J.1 velocity 0x201-0x20A, J.2 position
-   0x301-0x30A, J.3 current 0x401-0x405): one frame carries the set-points of up to two
-   (four for current) joints, and both amplifiers of a dual-motor joint map the same bytes;
-4. the control word, COB-ID 0x501, 2 bytes, heard by all amplifiers (Table J.4).
+3. the command RxPDOs of the families in use (Tables J.1 velocity 0x201-0x20A, J.2
+   position 0x301-0x30A, J.3 current 0x401-0x405): one frame carries the set-points of up
+   to two (four for current) joints, and both amplifiers of a dual-motor joint map the same
+   bytes; a frame is sent when one of its joints has a motor in its family;
+4. the control frame, COB-ID 0x501, heard by all amplifiers (Table J.4): the control word
+   and one mode byte (0x6060) per amplifier of the bus, so modes are per motor (P1).
 
 The seed's Table J.7 sends all three TxPDOs of every node on every SYNC (``seed`` plan);
 every measurement is then carried twice.  The ``all`` plan keeps every measurement but

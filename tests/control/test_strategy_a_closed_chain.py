@@ -95,3 +95,23 @@ def test_share_filter_keeps_the_motion_and_splits_the_wrench_change(bent):
     R = ch.sole_placement(q, "right").rotation
     dfz_front = (R @ (lam_f[:3] - lam0[:3]))[2]
     assert dfz_front == pytest.approx(share * dF[2], rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.slow
+def test_strategy_a_stands_and_shifts_its_weight_in_the_bent_knee_start_pose():
+    """The static-fast gait's first 4 s (bent knees, the weight moving from both feet onto
+    the left one): before the flat-feet design (KA1) strategy A tipped backwards at 2.2 s
+    here; now it must stay up, keep both soles flat and follow the plan closely."""
+    from aaubot.walk.runner import WalkOptions, run_walk
+
+    r = run_walk(WalkOptions(gait="static-fast", steps=2, strategy="A", seconds=4.0,
+                             video=False, plots=False, mcap=False, progress=False))
+    s = r.summary
+    assert not s["fell"]
+    # measured 0.16 deg RMS; 0.5 deg is the seed's tracking goal of 1 deg halved, well
+    # below the 1.15 deg of the SSP-blend design by its fall at 2.2 s
+    assert s["joint_tracking_rms_deg"] < 0.5
+    # the true ZMP inside the planned support polygon (measured 0.978: it touches the
+    # single-support polygon's edge within 5 mm right at lift-off, min margin -1e-5 m)
+    assert s["zmp_inside_support_fraction"] > 0.95
+    assert s["min_zmp_margin_m"] > -0.005

@@ -93,8 +93,8 @@ class StrategyAConfig:
     dsp_model: str = "flat_feet"  # "flat_feet" (closed chain, scheduled, KA1) | "blend" (5.31)
     knot_spacing_deg: float = 2.0
     knot_share_step: float = 0.2
-    dsp_kalman_q_position: float = 1e-12  # DSP designs: Kalman process noise, angles
-    dsp_kalman_q_velocity: float = 1e-3  # ... and rates
+    kalman_q_position: float = 1e-8  # scheduled designs: Kalman process noise, angles
+    kalman_q_velocity: float = 1e-3  # ... and rates (KA3)
     dsp_force_gain_per_s: float = 10.0  # integral gain of the front-foot wrench loop (DSP)
     dsp_share_feedback: bool = True  # split the feedback's ground-wrench change by the share
 
@@ -116,8 +116,8 @@ class StrategyAConfig:
                    float(d["reference_filter_s"]), bool(d["gravity_feedforward"]),
                    str(d["operating_point"]), _choice(d, "dsp_model", ("flat_feet", "blend")),
                    float(d.get("knot_spacing_deg", 2.0)), float(d.get("knot_share_step", 0.2)),
-                   float(d.get("dsp_kalman_q_position", 1e-12)),
-                   float(d.get("dsp_kalman_q_velocity", 1e-3)),
+                   float(d.get("kalman_q_position", 1e-8)),
+                   float(d.get("kalman_q_velocity", 1e-3)),
                    float(d.get("dsp_force_gain_per_s", 10.0)),
                    bool(d.get("dsp_share_feedback", True)))
 
@@ -136,11 +136,9 @@ def design_weights(cfg: StrategyAConfig) -> dict[str, DesignWeights]:
     q_r, r_r = SEED_Q * cfg.q_scale, SEED_R * cfg.r_scale
     q_l = np.concatenate([q_r[:N_JOINTS][MIRROR], q_r[N_JOINTS:][MIRROR]])
     r_l = r_r[MIRROR]
-    ssp = lambda q, r: DesignWeights(q, r[ACT], cfg.integral_weight,  # noqa: E731
-                                     cfg.kalman_q, cfg.kalman_r, cfg.kalman_q)
-    dsp = DesignWeights((q_r + q_l) / 2, ((r_r + r_l) / 2)[ACT], cfg.integral_weight,
-                        cfg.dsp_kalman_q_position, cfg.kalman_r, cfg.dsp_kalman_q_velocity)
-    return {SSP_R: ssp(q_r, r_r), SSP_L: ssp(q_l, r_l), DSP: dsp}
+    mk = lambda q, r: DesignWeights(q, r[ACT], cfg.integral_weight,  # noqa: E731
+                                    cfg.kalman_q_position, cfg.kalman_r, cfg.kalman_q_velocity)
+    return {SSP_R: mk(q_r, r_r), SSP_L: mk(q_l, r_l), DSP: mk((q_r + q_l) / 2, (r_r + r_l) / 2)}
 
 
 class SupportLQG:
@@ -296,6 +294,17 @@ class StrategyA:
         dyn = self._ssp_dyn["left" if d.kind == SSP_L else "right"]
         return operating_torque_nm(dyn, r_full, ACTUATED)[ACT]
 
+    def _transfer_integral(self, old: Design, new: Design) -> None:
+        """Bumpless switch between designs: the integral state is re-set so that the new
+        design's integral torque L_i H_z z equals the old one's (plus the foot-wrench
+        loop's, which a single support does not have) in the least-squares sense."""
+        tau = old.Li @ (old.Hz @ self._z)
+        if old.wrench_map is not None and new.kind != DSP:
+            tau = tau + old.wrench_map @ self._w_int
+            self._w_int = np.zeros(6)
+        zc = np.linalg.lstsq(new.Li, tau, rcond=None)[0]
+        self._z = new.Hz.T @ zc if new.kind == DSP else new.Hz.T @ zc
+
     def _front_wrench_measured(self, snap: SensorSnapshot, body) -> np.ndarray:
         """Floor wrench on the chain's front (right) foot about its sole frame origin, foot
         axes, from its FTS (the foot below the sensor in equilibrium, as in
@@ -324,6 +333,8 @@ class StrategyA:
         self._rf = self._rf + T * rd_f if tau_f > 0 else r.copy()
         r_f = self._rf
         d = self.schedule.design(ref.index)
+        if d is not self.design:
+            self._transfer_integral(self.design, d)
         self.design = d
         nr = d.n_coord
         if self._th_hat is None:

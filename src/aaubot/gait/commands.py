@@ -77,7 +77,7 @@ def _speed(args: argparse.Namespace) -> int:
     res = speed_search(params, args.speeds, args.cycle_times, args.candidates,
                        Path(args.output), jobs=args.jobs, seed=args.seed,
                        refine=args.refine, progress=not args.quiet,
-                       ranges=parse_assignments(args.range) or None)
+                       ranges=parse_assignments(args.range) or None, steps=args.steps)
     if args.json:
         print_json(res)
     else:
@@ -170,6 +170,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--cycle-times", type=float_list(), default=[1.1],
                    help="comma-separated T_cycle values in s (default Table 6.2's 1.1 s)")
     p.add_argument("--candidates", type=int, default=300, help="per speed and cycle time")
+    p.add_argument("--steps", type=int, default=2,
+                   help="full steps per candidate plan (the preview gait settles after ~3)")
     p.add_argument("--refine", type=int, default=2)
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)

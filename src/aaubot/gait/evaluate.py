@@ -10,7 +10,22 @@ Pipeline (all vectorised over the N samples and C candidates, chunked to bound m
    and the signed stability margin of the scored point (GCoM for the static gait, ZMP for
    the dynamic gaits) at every sample; the stability index (eq. 6.4) with a lower bound;
 5. hard feasibility: IK reachable, Table 5.3 joint limits and Table 5.2 velocity limits at
-   every sample, feet above the ground and clear of each other.
+   every sample, feet above the ground and clear of each other, and -- wherever the ZMP is
+   computed -- friction: the ground wrench must not make the support foot slide or twist
+   (below, deviation G14).
+
+Friction (seed eq. D.16 gives mu = 0.5 for the foot on the floor).  The ground wrench of
+the motion, reduced to the ZMP, is a horizontal force F_xy, the normal force F_z and a free
+moment tau_z about the vertical.  A flat sole under uniform pressure can resist twisting up
+to mu F_z r_eff, r_eff the mean distance of the sole area from its centre (heel to toe-plate
+tip x width: 0.085 m); the combined sliding and twisting limit is approximated by the
+ellipse of Goyal's limit surface, so the friction a sample needs is::
+
+    mu_req = sqrt((|F_xy| / F_z)^2 + (|tau_z| / (F_z r_eff))^2)   single support
+    mu_req = |F_xy| / F_z                                          double support
+
+(two feet resist twisting with the lever of their separation, >= 0.16 m, so sliding
+decides there).  Feasible: mu_req <= mu at every sample.
 """
 
 from __future__ import annotations
@@ -26,6 +41,7 @@ from aaubot.kinematics.rotations import rot_y
 from aaubot.kinematics.support import contacts_of_phase, convex_polygon
 from aaubot.kinematics.zmp import ground_wrench_from_links
 from aaubot.robot.description import default_description
+from aaubot.robot.mjcf import FRICTION_MU
 
 LIMIT_TOLERANCE_RAD = 1e-9
 """Slack on Table 5.3 for values on a limit up to rounding (as the IK's)."""
@@ -66,11 +82,15 @@ class Evaluation:
     worst_velocity_ratio: np.ndarray  # max |qd| / vmax
     stability_margin_m: np.ndarray
     stability_index: np.ndarray
+    friction_required: np.ndarray  # (N, C) mu_req (module docstring); NaN: ZMP not computed
+    max_friction_required: np.ndarray  # (C,) NaN when not computed
+    friction_mu: float
+    friction_ok: np.ndarray  # (C,) True also when not computed (then unchecked)
 
     @property
     def feasible(self) -> np.ndarray:
         return (self.ik_ok & self.joint_limits_ok & self.velocity_limits_ok & self.ground_ok
-                & self.feet_clear_ok)
+                & self.feet_clear_ok & self.friction_ok)
 
     @property
     def gcom_m(self) -> np.ndarray:
@@ -103,7 +123,26 @@ class Evaluation:
             out.append("a foot goes below the ground")
         if not self.feet_clear_ok[c]:
             out.append(f"feet closer than {FEET_CLEARANCE_M} m laterally")
+        if not self.friction_ok[c]:
+            k = int(np.nanargmax(self.friction_required[:, c]))
+            out.append(f"the feet need friction {self.max_friction_required[c]:.2f} > mu = "
+                       f"{self.friction_mu:g} (sliding/twisting, t = {self.time_s[k]:.3f} s)")
         return "; ".join(out)
+
+
+def sole_twist_radius_m(desc) -> float:
+    """Mean distance of the flat sole's area (heel edge to the toe plate's tip, full width)
+    from its centre: the lever of twisting friction under uniform pressure (module
+    docstring).  Closed form for a rectangle with half sides a, b, d = sqrt(a^2 + b^2)::
+
+        r_eff = [2 a b d + a^3 ln((b + d) / a) + b^3 ln((a + d) / b)] / (6 a b)
+    """
+    f = desc.foot
+    a = 0.5 * (f.toe_joint_m[0] + f.toe_length_m - f.heel_x_m)
+    b = 0.5 * f.sole_width_m
+    d = float(np.hypot(a, b))
+    return float((2 * a * b * d + a ** 3 * np.log((b + d) / a) + b ** 3 * np.log((a + d) / b))
+                 / (6 * a * b))
 
 
 def _angular_velocity(R: np.ndarray, time_s: np.ndarray) -> np.ndarray:
@@ -117,8 +156,10 @@ def _angular_velocity(R: np.ndarray, time_s: np.ndarray) -> np.ndarray:
 class Evaluator:
     """Reusable IK + FK + scoring machinery for one robot description."""
 
-    def __init__(self, desc=None):
+    def __init__(self, desc=None, friction_mu: float = FRICTION_MU):
         self.desc = desc or default_description()
+        self.friction_mu = float(friction_mu)
+        self.twist_radius_m = sole_twist_radius_m(self.desc)
         self.ik = InverseKinematics(self.desc)
         self.kin = BatchKinematics(self.desc)
         self.lower = self.desc.lower_rad
@@ -189,6 +230,11 @@ class Evaluator:
 
     def zmp(self, time_s, link_com, link_rot) -> np.ndarray:
         """(N, C, 2) ZMP of eq. 2.7-2.8 (rotational terms) from sampled link motion."""
+        return self.zmp_and_wrench(time_s, link_com, link_rot)[0]
+
+    def zmp_and_wrench(self, time_s, link_com, link_rot):
+        """ZMP (N, C, 2) and, at the ZMP, the horizontal force ratio |F_xy| / F_z and the
+        free moment ratio |tau_z| / F_z (m), both (N, C); NaN where the ground would pull."""
         N, C, L = link_com.shape[:3]
         vel = np.gradient(link_com, time_s, axis=0)
         acc = np.gradient(vel, time_s, axis=0)
@@ -201,7 +247,10 @@ class Evaluator:
         pulls = F[:, 2] <= 0  # the ground cannot pull: no ZMP (NaN, scored as unstable)
         Fz = np.where(pulls, np.nan, F[:, 2])
         z = np.stack([-M[:, 1] / Fz, M[:, 0] / Fz], axis=1)  # eq. 2.7-2.8 on z = 0
-        return z.reshape(N, C, 2)
+        slide = np.hypot(F[:, 0], F[:, 1]) / Fz
+        tau_z = M[:, 2] - (z[:, 0] * F[:, 1] - z[:, 1] * F[:, 0])  # moment about the ZMP
+        twist = np.abs(tau_z) / Fz
+        return z.reshape(N, C, 2), slide.reshape(N, C), twist.reshape(N, C)
 
     # --- support polygons ---------------------------------------------------------------
     def support_points(self, plan: TaskPlan, with_toes: bool) -> list[np.ndarray]:
@@ -251,6 +300,11 @@ class Evaluator:
         q, status, com, zmp, ground, gap = (cat(k) for k in ("q", "status", "com", "zmp",
                                                              "ground", "gap"))
         seg = plan.segment_of(t)
+        double = np.array([sg.phase.is_double_support for sg in plan.segments])[seg]
+        mu_req = np.where(double[:, None], cat("slide"),
+                          np.hypot(cat("slide"), cat("twist") / self.twist_radius_m))
+        mu_max = np.full(C, np.nan) if not want_zmp else np.max(
+            np.where(np.isnan(mu_req), np.inf, mu_req), axis=0)
         pts = self.support_points(plan, with_toes)
         m_g = self.margins(plan, pts, seg, com[..., :2])
         m_z = self.margins(plan, pts, seg, zmp) if want_zmp else np.full_like(m_g, np.nan)
@@ -279,13 +333,20 @@ class Evaluator:
             worst_velocity_ratio=ratio.max(axis=1),
             stability_margin_m=margin.min(axis=0),
             stability_index=(margin >= lower_bound_m).sum(axis=0),
+            friction_required=mu_req, max_friction_required=mu_max,
+            friction_mu=self.friction_mu,
+            friction_ok=~(mu_max > self.friction_mu),
         )
 
     def _chunk(self, s: TaskSamples, t: np.ndarray, want_zmp: bool) -> dict:
         q, status, link_com, link_rot, com = self.solve(s, links=want_zmp)
-        zmp = self.zmp(t, link_com, link_rot) if want_zmp else np.full(com.shape[:2] + (2,),
-                                                                          np.nan)
-        return {"q": q, "status": status, "com": com, "zmp": zmp,
+        if want_zmp:
+            zmp, slide, twist = self.zmp_and_wrench(t, link_com, link_rot)
+        else:
+            zmp = np.full(com.shape[:2] + (2,), np.nan)
+            slide = twist = np.full(com.shape[:2], np.nan)
+        return {"q": q, "status": status, "com": com, "zmp": zmp, "slide": slide,
+                "twist": twist,
                 "ground": self._ground(s), "gap": self._feet_gap(s)}
 
     def _ground(self, s: TaskSamples) -> np.ndarray:

@@ -74,6 +74,10 @@ class PlannedGait:
             "velocity_limits_ok": bool(e.velocity_limits_ok[0]),
             "ground_ok": bool(e.ground_ok[0]),
             "feet_clear_ok": bool(e.feet_clear_ok[0]),
+            "friction_ok": bool(e.friction_ok[0]),
+            "max_friction_required": (None if np.isnan(e.max_friction_required[0])
+                                      else float(e.max_friction_required[0])),
+            "friction_mu": float(e.friction_mu),
             "feasible": bool(e.feasible[0]),
             "infeasible_because": e.reason(0),
             "worst_velocity_ratio": float(e.worst_velocity_ratio[0]),

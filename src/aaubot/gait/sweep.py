@@ -35,7 +35,7 @@ BATCH_SIZE = 100
 SCORE_COLUMNS = ["id", "stability_margin_m", "stability_index", "gcom_margin_m", "feasible",
                  "ik_ok", "joint_limits_ok", "velocity_limits_ok", "ground_ok",
                  "feet_clear_ok", "worst_limit_joint", "worst_limit_excess_deg",
-                 "worst_velocity_ratio", "reason"]
+                 "worst_velocity_ratio", "friction_ok", "max_friction_required", "reason"]
 
 
 def sweep_ranges(params: GaitParameters, overrides: dict | None = None) -> dict:
@@ -166,6 +166,8 @@ def evaluate_batch(params: GaitParameters, ids: np.ndarray, values: dict, steps:
                 "worst_limit_joint": int(e.worst_limit_joint[c]),
                 "worst_limit_excess_deg": float(np.degrees(e.worst_limit_excess_rad[c])),
                 "worst_velocity_ratio": float(e.worst_velocity_ratio[c]),
+                "friction_ok": bool(e.friction_ok[c]),
+                "max_friction_required": float(e.max_friction_required[c]),
                 "reason": e.reason(c),
                 **{k: float(values[k][i]) for k in values},
             }
@@ -188,7 +190,7 @@ def _read_rows(path: Path) -> list[dict]:
             row = {}
             for k, v in r.items():
                 if k in ("feasible", "ik_ok", "joint_limits_ok", "velocity_limits_ok",
-                         "ground_ok", "feet_clear_ok"):
+                         "ground_ok", "feet_clear_ok", "friction_ok"):
                     row[k] = v == "True"
                 elif k in ("id", "stability_index", "worst_limit_joint"):
                     row[k] = int(v)
@@ -237,6 +239,12 @@ def run_sweep(params: GaitParameters, candidates: int, out_dir: Path, jobs: int 
             raise ConfigError(f"{out_dir}: --resume with a different preset, seed, ranges, "
                               "steps, candidates, refine or parameters than the "
                               "interrupted sweep")
+        if cand_path.is_file():
+            with cand_path.open(newline="") as f:
+                head = next(csv.reader(f), [])
+            if head and head != SCORE_COLUMNS + sorted(rng_ranges):
+                raise ConfigError(f"{cand_path}: written with other columns (an older "
+                                  "version?); sweep into a new directory")
         done = _read_rows(cand_path)
     elif cand_path.exists():
         cand_path.unlink()
@@ -363,8 +371,11 @@ def finish_sweep(params: GaitParameters, rows: list[dict], out_dir: Path, steps:
 
 def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s: list[float],
                  candidates: int, out_dir: Path, jobs: int = 1, seed: int = 0,
-                 refine: int = 2, progress: bool = False, ranges: dict | None = None) -> dict:
-    """The fastest speed with a feasible, stable candidate (issue 5: up to 1 m/s).
+                 refine: int = 2, progress: bool = False, ranges: dict | None = None,
+                 steps: int = 2) -> dict:
+    """The fastest speed with a feasible, stable candidate (issue 5: up to 1 m/s); every
+    candidate plan has ``steps`` full steps (the preview gait settles after ~3: a plan
+    feasible with 2 can break a limit in a longer walk).
 
     For every cycle time T and speed v (ascending), the step length is l_step = v T
     (V = l_step / T_cycle) and a sweep of ``candidates`` over the preset's ranges looks for
@@ -383,7 +394,8 @@ def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s:
                 break
             sub = out_dir / f"T{T:g}_v{v:g}"
             res = run_sweep(p, candidates, sub, jobs=jobs, seed=seed, ranges=ranges,
-                            progress=progress, energy_top=0, plots=False, refine=refine)
+                            progress=progress, energy_top=0, plots=False, refine=refine,
+                            steps=steps)
             b = res["best"]
             ok = (b is not None and b["stability_margin_m"] is not None
                   and b["stability_margin_m"] >= 0.0)
@@ -400,6 +412,7 @@ def speed_search(params: GaitParameters, speeds_m_s: list[float], cycle_times_s:
                     and b["stability_margin_m"] > best["stability_margin_m"]):
                 best = table[-1]
     summary = _jsonable({"preset": params.preset, "method": params.method, "seed": seed,
+                         "steps": steps,
                          "max_speed_m_s": None if best is None else best["speed_m_s"],
                          "best": best, "table": table})
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -303,7 +303,7 @@ class StrategyA:
             tau = tau + old.wrench_map @ self._w_int
             self._w_int = np.zeros(6)
         zc = np.linalg.lstsq(new.Li, tau, rcond=None)[0]
-        self._z = new.Hz.T @ zc if new.kind == DSP else new.Hz.T @ zc
+        self._z = new.Hz.T @ zc
 
     def _front_wrench_measured(self, snap: SensorSnapshot, body) -> np.ndarray:
         """Floor wrench on the chain's front (right) foot about its sole frame origin, foot

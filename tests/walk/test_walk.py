@@ -102,3 +102,35 @@ def test_sim_overrides_reach_the_virtual_robot():
     apply_floor_friction(robot, 0.3)
     assert robot.model.geom_friction[robot.index.floor_geom, 0] == 0.3
     assert np.sum(robot.model.body_mass) == pytest.approx(desc.total_mass_kg, rel=1e-6)
+
+
+def test_preset_controller_settings_apply_before_set():
+    """A gait preset's [control.<section>] tables are the walk's controller defaults
+    (dynamic: waist in the posture loops, K12; every walking gait: strategy A's flat-feet
+    double support, KA1); --set still wins; the standing tests keep the plain defaults."""
+    from aaubot.walk.config import build_tree
+    from aaubot.walk.runner import gait_preset_control
+
+    pc = gait_preset_control("dynamic")
+    assert pc == {"strategy_a.dsp_model": "flat_feet", "torso.enabled": False}
+    assert build_tree({}, pc)["control"]["torso"]["enabled"] is False
+    assert build_tree({"control.torso.enabled": "true"}, pc)["control"]["torso"]["enabled"]
+    assert build_tree({}, gait_preset_control("stand"))["control"]["strategy_a"][
+        "dsp_model"] == "blend"
+
+
+@pytest.mark.slow
+def test_short_dynamic_walk_does_not_fall():
+    """Two steps of the 0.3 m/s preview gait (the fastest friction-feasible one, docs/gait.md)
+    under strategy B with the preset's controller settings: no fall, no supervisor trip,
+    every planned touchdown made.  Joint tracking below 0.5 deg RMS (measured 0.10-0.12 deg
+    over 10-20 steps; the bound leaves room for the shorter walk's start transient) and the
+    ZMP inside the support polygon on >= 90 % of ticks (measured 96.7-97.6 %)."""
+    r = run_walk(WalkOptions(gait="dynamic", steps=2, video=False, plots=False, mcap=False,
+                             progress=False))
+    s = r.summary
+    assert not s["fell"] and s["steps_completed"] == 2
+    assert s["details"]["supervisor_trips"] == []
+    assert s["details"]["touchdowns_completed"] == s["details"]["touchdowns_planned"]
+    assert s["joint_tracking_rms_deg"] < 0.5
+    assert s["zmp_inside_support_fraction"] >= 0.9

@@ -254,6 +254,24 @@ def load_preset(name: str, overrides: dict | None = None) -> GaitParameters:
     return GaitParameters(values, label, ranges)
 
 
+def preset_control(name: str) -> dict:
+    """The controller settings a preset was validated with: its ``[control.<section>]``
+    tables (inherited ones merged, the preset's own win), flattened to
+    ``{"<section>.<key>": value}``.  ``aaubot walk`` applies them before its ``--set``."""
+    text, label = _read_preset_text(name)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"preset {label}: not valid TOML: {exc}") from exc
+    out = preset_control(doc["inherits"]) if doc.get("inherits") else {}
+    for section, table in doc.get("control", {}).items():
+        if not isinstance(table, dict):
+            raise ConfigError(f"preset {label}: control.{section} must be a table "
+                              "([control.<section>] with key = value lines)")
+        out.update({f"{section}.{k}": v for k, v in table.items()})
+    return out
+
+
 def parse_assignments(items: list[str] | None) -> dict:
     """``["torso_x_m=0.05", ...]`` -> {"torso_x_m": "0.05"} (values validated later)."""
     out = {}
@@ -266,4 +284,4 @@ def parse_assignments(items: list[str] | None) -> dict:
 
 
 __all__ = ["BOOL_PARAMS", "METHODS", "SCHEMA", "STRING_PARAMS", "GaitParameters", "ParamSpec",
-           "check_value", "load_preset", "parse_assignments", "preset_names"]
+           "check_value", "load_preset", "parse_assignments", "preset_control", "preset_names"]

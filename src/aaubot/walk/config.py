@@ -63,10 +63,15 @@ def default_tree() -> dict:
             "walk": copy.deepcopy(WALK_DEFAULTS)}
 
 
-def build_tree(assignments: dict[str, str] | None = None) -> dict:
+def build_tree(assignments: dict[str, str] | None = None,
+               gait_control: dict | None = None) -> dict:
     """Defaults with ``key=value`` overrides; gait keys are collected unvalidated (the
-    gait loader checks them against its schema)."""
+    gait loader checks them against its schema).  ``gait_control``: the gait preset's
+    controller settings (``{"<section>.<key>": value}``, :func:`aaubot.gait.params.
+    preset_control`), applied to ``control`` before the overrides."""
     tree = default_tree()
+    if gait_control:
+        tree["control"] = apply_overrides(tree["control"], gait_control, prefix="control.")
     rest: dict[str, str] = {}
     for key, value in (assignments or {}).items():
         head, _, tail = key.partition(".")

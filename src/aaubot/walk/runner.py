@@ -149,6 +149,15 @@ def test_reference(gait: str, period: float, seconds: float) -> Trajectory | Non
     return None
 
 
+def gait_preset_control(gait: str) -> dict:
+    """The controller settings of the ``--gait`` preset (none for the standing tests)."""
+    from aaubot.gait.params import preset_control
+
+    if test_reference(gait, 0.004, 0.01) is not None:
+        return {}
+    return preset_control(GAIT_PRESETS.get(gait, gait))
+
+
 def plan_reference(tree: dict, gait: str, steps: int, seconds: float | None = None
                    ) -> tuple[Trajectory, dict]:
     """The gait plan at the control period, in the robot frame."""
@@ -272,7 +281,8 @@ def run_walk(opts: WalkOptions) -> WalkResult:
 
     if opts.strategy not in STRATEGIES:
         raise ConfigError(f"--strategy {opts.strategy!r}: choose B or A")
-    tree = build_tree(opts.assignments)
+    gait_control = gait_preset_control(opts.gait)
+    tree = build_tree(opts.assignments, gait_control)
     reference, gait_scores = plan_reference(tree, opts.gait, opts.steps, opts.seconds)
     ticks = reference.n if opts.seconds is None else int(round(opts.seconds / reference.period_s))
     if gait_scores and gait_scores.get("feasible") is False:
@@ -395,6 +405,7 @@ def run_walk(opts: WalkOptions) -> WalkResult:
               "compute_ms": result.compute_percentiles_ms()}
     summary = summarize(log, reference, fall, meter, supervisor, timing, tree, opts,
                         gait_scores)
+    summary["details"]["gait_control"] = gait_control  # the preset's controller settings
     artefacts: dict = {}
     if opts.out is not None:
         from aaubot.walk.artefacts import write_artefacts

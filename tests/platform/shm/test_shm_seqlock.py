@@ -96,13 +96,17 @@ def test_concurrent_writer_and_readers_multi_process(segment):
     copies (proof that tearing happens and that the check catches it), and the locked
     reader must have seen many different writes (the processes really overlapped)."""
     ctx = mp.get_context("spawn")
-    with ctx.Pool(3) as pool:
-        writer = pool.apply_async(run_writer, (segment.name, 2.6))
-        locked = pool.apply_async(run_reader, (segment.name, 2.4, True))
-        unlocked = pool.apply_async(run_reader, (segment.name, 2.4, False))
-        writes = writer.get(timeout=30)
-        locked_result = locked.get(timeout=30)
-        unlocked_result = unlocked.get(timeout=30)
+    # the three start together once all are attached (spawned interpreters take a second
+    # or more each to import on a loaded machine: without the barrier the overlap shrank
+    # and the test failed now and then)
+    with ctx.Manager() as mgr, ctx.Pool(3) as pool:
+        ready = mgr.Barrier(3)
+        writer = pool.apply_async(run_writer, (segment.name, 2.6, ready))
+        locked = pool.apply_async(run_reader, (segment.name, 2.4, True, ready))
+        unlocked = pool.apply_async(run_reader, (segment.name, 2.4, False, ready))
+        writes = writer.get(timeout=60)
+        locked_result = locked.get(timeout=60)
+        unlocked_result = unlocked.get(timeout=60)
     assert writes > 1000
     assert locked_result.torn == 0
     # a reader that overlapped only a handful of writes would prove nothing: demand that

@@ -4,8 +4,9 @@ Bisection on the impulse (N s, applied as a force over ``walk.push_duration_s`` 
 for each scenario; a trial survives when the robot has not fallen (pelvis height / torso
 tilt criterion of :mod:`aaubot.walk.truth`) ``--after`` seconds after the push.
 
-Scenarios: ``stand`` (zero pose, push at 2 s) and ``walk`` (the ``static-fast`` gait, push
-in the middle of the first full step's single support), forward (+x) and sideways (+y).
+Scenarios: ``stand`` (zero pose, push at 2 s), ``walk`` (the ``static-fast`` gait, push
+in the middle of the first full step's single support) and ``walk-dynamic`` (the 0.3 m/s
+``dynamic`` gait, 4 steps, the same instant), forward (+x) and sideways (+y).
 
     .venv/bin/python benchmarks/bench_control_push.py                  # ~5 min
     .venv/bin/python benchmarks/bench_control_push.py --strategy B --scenarios stand --dirs x
@@ -56,7 +57,7 @@ def largest(gait, steps, strategy, t, direction, after_s, hi, iters) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--strategy", default="B")
-    ap.add_argument("--scenarios", default="stand,walk")
+    ap.add_argument("--scenarios", default="stand,walk,walk-dynamic")
     ap.add_argument("--dirs", default="x,y")
     ap.add_argument("--after", type=float, default=3.0)
     ap.add_argument("--start", type=float, default=40.0, help="first guess x 2 (N s)")
@@ -64,7 +65,8 @@ def main() -> int:
     args = ap.parse_args()
     out = []
     for sc in args.scenarios.split(","):
-        gait, steps = ("stand", 0) if sc == "stand" else ("static-fast", 2)
+        gait, steps = {"stand": ("stand", 0), "walk": ("static-fast", 2),
+                       "walk-dynamic": ("dynamic", 4)}[sc]
         t = 2.0 if sc == "stand" else push_time(gait, steps)
         for d in args.dirs.split(","):
             deg = {"x": 0.0, "y": 90.0, "-x": 180.0, "-y": -90.0}[d]

@@ -130,7 +130,9 @@ class BodyStateEstimator:
         self._q[self.model.q_index] = np.where(np.isfinite(q), q, 0.0)
         pin.framesForwardKinematics(self.model.model, self._data, self._q)
         oMf = self._data.oMf
-        R_wp = quat_to_matrix(snap.imu.orientation_wxyz) @ oMf[self._frame["torso"]].rotation.T
+        R_pt = oMf[self._frame["torso"]].rotation
+        R_wt = quat_to_matrix(snap.imu.orientation_wxyz)
+        R_wp = R_wt @ R_pt.T
         fr, fl = oMf[self._frame["right_foot"]], oMf[self._frame["left_foot"]]
         R_pr, R_pl = fr.rotation, fl.rotation
         # columns: sole origin (toe joint), FTS origin, foot CoM -- in the pelvis frame
@@ -158,8 +160,7 @@ class BodyStateEstimator:
             if toe != toe:  # NaN: no toe sensor -> inferred (module docstring)
                 toe = -max(pitch, 0.0) if fz > 0.1 * max(total, 1.0) else 0.0
             feet[side] = FootState(W[:, c], R_wf, W[:, c + 1], W[:, c + 2], pitch, toe, fz)
-        state = BodyState(R_wp, p_wp, R_wp @ oMf[self._frame["torso"]].rotation, feet,
-                          self._anchor)
+        state = BodyState(R_wp, p_wp, R_wp @ R_pt, feet, self._anchor)
         self._last = state
         return state
 

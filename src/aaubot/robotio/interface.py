@@ -9,6 +9,7 @@ the Table K.1 order of :mod:`aaubot.robot.wiring`.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -95,10 +96,17 @@ class CommandSet:
 
     def __post_init__(self) -> None:
         for name in ("mode", "position_rad", "velocity_rad_s", "current_a"):
-            if np.shape(getattr(self, name)) != (N_MOTORS,):
+            v = getattr(self, name)
+            if getattr(v, "shape", None) != (N_MOTORS,) and np.shape(v) != (N_MOTORS,):
                 raise ValueError(f"CommandSet.{name} must have shape ({N_MOTORS},)")
-        for name in ("position_rad", "velocity_rad_s", "current_a"):
-            if not np.all(np.isfinite(getattr(self, name))):
+        # fast path (every control tick builds one): a sum of squares is finite only if
+        # every element is; overflow or a non-finite value falls through to the exact check
+        p, v, c = (np.asarray(x, dtype=float) for x in
+                   (self.position_rad, self.velocity_rad_s, self.current_a))
+        if math.isfinite(p @ p + v @ v + c @ c):
+            return
+        for name, x in (("position_rad", p), ("velocity_rad_s", v), ("current_a", c)):
+            if not np.all(np.isfinite(x)):
                 raise ValueError(f"CommandSet.{name} contains NaN or inf")
 
     @classmethod

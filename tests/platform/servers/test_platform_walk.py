@@ -39,9 +39,11 @@ pytestmark = pytest.mark.slow
 G_M_S2 = 9.81  # D11
 
 
-def _run(backend: str, strategy: str, gait: str, seconds: float) -> dict:
-    """One closed-loop run as `aaubot walk` builds it (default configuration)."""
-    tree = build_tree({})
+def _run(backend: str, strategy: str, gait: str, seconds: float,
+         assignments: dict | None = None) -> dict:
+    """One closed-loop run as `aaubot walk` builds it (default configuration unless
+    ``assignments``)."""
+    tree = build_tree(assignments or {})
     ref, _ = plan_reference(tree, gait, 4, seconds)
     ticks = int(round(seconds / ref.period_s))
     robot = make_robot(backend, tree, ref.q_rad[0], emulate=True)
@@ -102,11 +104,10 @@ def test_default_strategy_b_walks_through_the_platform_with_mixed_modes(strategy
     np.testing.assert_array_equal(plat["modes"], sim["modes"])
 
 
-def test_default_strategy_b_matches_in_process_within_the_wire_quantisation(strategy_b):
-    sim, plat = strategy_b
-    tree = sim["tree"]["control"]
+def _quantisation_bounds(tree: dict) -> tuple[dict, float]:
+    """Per joint, how far the platform and in-process runs of the default strategy B may
+    drift apart (rad), and the bound on the base (m); the reasoning is inline."""
     desc = default_description()
-    diff = _diff(plat["q"], sim["q"])
     # Torso joints 16, 17 (current mode, LQG without integral action, K9) stop where the
     # gear's Coulomb friction tau_c (D9) balances the loop: anywhere within
     # +-tau_c / (K - m g |b|) of the reference (K the LQR's angle gain, m g |b| the
@@ -114,11 +115,11 @@ def test_default_strategy_b_matches_in_process_within_the_wire_quantisation(stra
     # each run sticks, so the two runs can differ by the band's full width.
     torso = TorsoController(tree["torso"], float(tree["loop"]["period_s"]))
     m, b = torso.model.mass_kg, torso.model.com_distance_m
-    band = {}
+    bound = {}
     for k, j in enumerate(TORSO_JOINTS):
         stiffness = torso.design.L[k, k] - m * G_M_S2 * b
-        band[j] = 2 * desc.joint(j).coulomb_friction_nm / stiffness
-        assert diff[j.index] <= band[j], j
+        bound[j] = 2 * desc.joint(j).coulomb_friction_nm / stiffness
+    band = max(bound.values())
     # Posture joints (velocity cascade: an integrating velocity PI, no dead band): the
     # reading offset and rounding (<= 1 qc), the velocity set-point rounding 0.5 rpm over
     # the cascade's position gain (control.posture.velocity_loop_gain_per_s), and the load
@@ -126,23 +127,37 @@ def test_default_strategy_b_matches_in_process_within_the_wire_quantisation(stra
     # stiffness K_loop x kp_v x K_T G^2 (motor 1 alone, control.amplifier).
     k_loop = float(tree["posture"]["velocity_loop_gain_per_s"])
     kp_v = float(tree["amplifier"]["velocity_kp_a_per_rad_s"])
-    d_tau = m * G_M_S2 * b * max(band.values())
+    d_tau = m * G_M_S2 * b * band
     for j in Joint:
         spec = desc.joint(j)
         if spec.gear_ratio is None or j in TORSO_JOINTS:
             continue
         g = spec.gear_ratio
         stiffness = k_loop * kp_v * MOTORS[spec.motor].torque_constant_nm_per_a * g * g
-        bound = _qc_rad(j) + 0.5 * (2 * math.pi / 60) / (g * k_loop) + d_tau / stiffness
-        assert diff[j.index] <= bound, (j, diff[j.index], bound)
+        bound[j] = _qc_rad(j) + 0.5 * (2 * math.pi / 60) / (g * k_loop) + d_tau / stiffness
     # the base: the torso's band moves the whole-body CoM by at most (m / M) |b| x width
     total = sum(lk.inertial.mass_kg for lk in desc.links)
-    assert np.linalg.norm(plat["base"] - sim["base"]) <= m / total * b * max(band.values())
+    return bound, m / total * b * band
+
+
+def test_default_strategy_b_matches_in_process_within_the_wire_quantisation(strategy_b):
+    sim, plat = strategy_b
+    bound, base_bound = _quantisation_bounds(sim["tree"]["control"])
+    diff = _diff(plat["q"], sim["q"])
+    for j, b in bound.items():
+        assert diff[j.index] <= b, (j, diff[j.index], b)
+    assert np.linalg.norm(plat["base"] - sim["base"]) <= base_bound
 
 
 @pytest.fixture(scope="module")
 def strategy_a():
-    return _run("sim", "A", "stand", 1.0), _run("platform", "A", "stand", 1.0)
+    # strategy A as the walking gaits configure it (flat-feet double support, KA1): it
+    # stands still from the first tick, so what differs is the wire alone.  With the
+    # standing tests' default (the eq. 5.31 blend) the zero pose starts with a slow
+    # transient (right ankle roll out to 1.6 deg and back over ~2 s) that amplifies the
+    # quantisation into several qc; there the claim below would not hold yet.
+    over = {"control.strategy_a.dsp_model": "flat_feet"}
+    return _run("sim", "A", "stand", 1.0, over), _run("platform", "A", "stand", 1.0, over)
 
 
 def test_strategy_a_all_current_matches_in_process(strategy_a):
@@ -158,3 +173,32 @@ def test_strategy_a_all_current_matches_in_process(strategy_a):
         if default_description().joint(j).gear_ratio is None:
             continue
         assert diff[j.index] <= 1.5 * _qc_rad(j), (j, diff[j.index] / _qc_rad(j))
+
+
+def test_supervisor_hold_switches_modes_through_the_platform():
+    """A following-error trip on the platform: the supervisor's hold (K7: masters to
+    POSITION at the measured angles, second motors DISABLED) crosses the wire as a mode
+    switch in one cycle (P1) and the robot holds as it does in process.  The trip is
+    provoked by a 30 qc velocity-cascade window while the left arm steps by 5 deg at 2 s
+    (`step-19-5`).  Same trip tick on both sides (the readings differ by < 1 qc, far less
+    than the error's growth per tick during the step), and after it every encoder within
+    the posture joints' quantisation bound of the mixed-mode test: the hold set-points are
+    the readings in whole quadcounts, so each run holds where it was at the trip: apart by
+    at most the mixed-mode bound (the torso joints' friction band included) + 1 qc."""
+    over = {"control.supervisor.velocity_mode_window_qc": "30"}
+    sim = _run("sim", "B", "step-19-5", 3.0, over)
+    plat = _run("platform", "B", "step-19-5", 3.0, over)
+    assert len(sim["trips"]) == len(plat["trips"]) == 1
+    ts, tp = sim["trips"][0], plat["trips"][0]
+    assert ts.reason == tp.reason and ts.reason.name == "FOLLOWING_ERROR"
+    assert tp.action.name == "HOLD" and abs(ts.tick - tp.tick) <= 1
+    after = slice(tp.tick + 2, None)
+    held = plat["modes"][after]
+    assert set(np.unique(held).tolist()) == {int(AmplifierMode.POSITION),
+                                             int(AmplifierMode.DISABLED)}
+    np.testing.assert_array_equal(held, sim["modes"][after])
+    diff = _diff(plat["q"][after], sim["q"][after])
+    bound, _ = _quantisation_bounds(sim["tree"]["control"])
+    for j, b in bound.items():
+        assert diff[j.index] <= b + _qc_rad(j), (j, np.degrees(diff[j.index]))
+    assert np.nanmax(diff) > 0.0  # the two runs are separate (not one run compared twice)

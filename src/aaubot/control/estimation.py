@@ -149,7 +149,7 @@ class BodyStateEstimator:
                 p = self._last.feet[other].sole_position_m.copy()
                 p[2] = 0.0
                 self._anchor, self._anchor_pos = other, p
-        P = np.hstack([P_r, P_l])
+        P = np.concatenate((P_r, P_l), axis=1)
         a_col = 0 if self._anchor == "right" else 3
         p_wp = self._anchor_pos - R_wp @ P[:, a_col]
         W = R_wp @ P + p_wp[:, None]

@@ -81,7 +81,8 @@ def test_fast_yawing_gait_is_refused_for_friction():
     """The 0.4 m/s preview gait of the first speed search (pelvis yaw +-9.3 deg every
     0.35 s step) needs a free moment of ~39 N m on one foot: beyond what mu = 0.5 gives a
     0.305 x 0.111 m sole (0.5 x 680 N x 0.085 m ~ 29 N m), so it is infeasible, and says so."""
-    over = {"step_length_m": 0.28, "pelvis_yaw_deg": 9.3411, "foot_separation_m": 0.1921,
+    over = {"step_length_m": 0.28, "cycle_time_s": 0.7, "torso_height_max_m": 0.9799,
+            "pelvis_yaw_deg": 9.3411, "foot_separation_m": 0.1921,
             "ankle_height_max_m": 0.1399, "arm_amplitude_deg": 10.3456,
             "pelvis_pitch_deg": -20.8242, "torso_pitch_deg": 6.1488, "pelvis_roll_deg": 5.4883,
             "swing_inset_m": 0.0467, "max_length_fraction": 0.373, "zmp_x_offset_m": -0.043,
@@ -90,3 +91,17 @@ def test_fast_yawing_gait_is_refused_for_friction():
     assert e.max_friction_required[0] > 0.6  # measured 0.65
     assert not e.friction_ok[0] and not e.feasible[0]
     assert "friction" in e.reason(0)
+
+
+def test_gait_plan_strict_exits_1_for_an_infeasible_plan(tmp_path, capsys):
+    """`gait plan` writes an infeasible plan and warns on stderr; `--strict` makes it exit 1
+    (seed-static breaks Table 5.3 by design: it reproduces the seed's Table 6.4 problem)."""
+    from aaubot.cli import main
+
+    args = ["gait", "plan", "--preset", "seed-static", "--steps", "0", "--no-plots",
+            "--no-energy", "-o", str(tmp_path / "p.csv")]
+    assert main(args) == 0
+    assert "infeasible" in capsys.readouterr().err and (tmp_path / "p.csv").is_file()
+    assert main(args + ["--strict"]) == 1
+    assert main(["gait", "plan", "--preset", "static-fast", "--steps", "0", "--no-plots",
+                 "--no-energy", "--strict", "-o", str(tmp_path / "q.csv")]) == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from aaubot.cli import float_list, print_json
@@ -41,6 +42,11 @@ def _plan(args: argparse.Namespace) -> int:
             f" ({doc['infeasible_because']})" if not doc["feasible"] else ""))
         print(f"  wrote {out}, {doc['meta_file']}" + (f" and {len(plots)} plots"
                                                       if plots else ""))
+    if not doc["feasible"]:
+        print(f"aaubot gait plan: warning: the plan is infeasible: {doc['infeasible_because']}"
+              + ("" if args.strict else " (written anyway; --strict makes this exit 1)"),
+              file=sys.stderr)
+        return 1 if args.strict else 0
     return 0
 
 
@@ -124,6 +130,9 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="override a parameter (SI units or _deg as named); repeatable")
     p.add_argument("--steps", type=int, default=2, help="full steps between start and stop")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when the plan is infeasible (IK, Table 5.3/5.2 limits, "
+                        "ground, feet clearance, friction); it is written either way")
     p.add_argument("-o", "--output", required=True, help="trajectory CSV to write")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-energy", action="store_true", help="skip the inverse dynamics")

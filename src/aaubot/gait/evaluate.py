@@ -303,8 +303,10 @@ class Evaluator:
         double = np.array([sg.phase.is_double_support for sg in plan.segments])[seg]
         mu_req = np.where(double[:, None], cat("slide"),
                           np.hypot(cat("slide"), cat("twist") / self.twist_radius_m))
-        mu_max = np.full(C, np.nan) if not want_zmp else np.max(
-            np.where(np.isnan(mu_req), np.inf, mu_req), axis=0)
+        # samples where the ground would pull have no ZMP (NaN): the margin scores them
+        # -inf already, the friction check skips them
+        mu_max = np.max(np.where(np.isnan(mu_req), -np.inf, mu_req), axis=0)
+        mu_max = np.where(np.isneginf(mu_max), np.nan, mu_max)
         pts = self.support_points(plan, with_toes)
         m_g = self.margins(plan, pts, seg, com[..., :2])
         m_z = self.margins(plan, pts, seg, zmp) if want_zmp else np.full_like(m_g, np.nan)

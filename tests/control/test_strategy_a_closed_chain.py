@@ -115,3 +115,34 @@ def test_strategy_a_stands_and_shifts_its_weight_in_the_bent_knee_start_pose():
     # single-support polygon's edge within 5 mm right at lift-off, min margin -1e-5 m)
     assert s["zmp_inside_support_fraction"] > 0.95
     assert s["min_zmp_margin_m"] > -0.005
+
+
+def test_motion_torque_makes_the_motion_with_the_split_wrench(bent):
+    """KA5: u = [M a + V + G + D v - J_f^T w]_act with w = motion_split_wrench must give,
+    through the constrained (KKT) forward dynamics, back the admissible acceleration a and
+    the front wrench w."""
+    ch, q = bent
+    rng = np.random.default_rng(5)
+    N = ch.admissible_basis(q)
+    v = N @ rng.normal(0.0, 0.3, N_DOF)
+    Jc, gamma = ch.constraint(q, v)
+    a = N @ rng.normal(0.0, 2.0, N_DOF) - np.linalg.pinv(Jc) @ gamma  # J_c a + gamma = 0
+    w = ch.motion_split_wrench(q, v, a, 0.3)
+    u = ch.motion_torque_nm(q, v, a, w)
+    a_fd, lam = ch.forward_dynamics(q, v, u)
+    # both are exact identities of the same rigid-body model: round-off only
+    np.testing.assert_allclose(a_fd, a, atol=1e-8)
+    np.testing.assert_allclose(lam[:6], w, atol=1e-6)
+
+
+def test_motion_split_wrench_is_the_static_split_at_rest(bent):
+    """At rest the motion split is the static load split: the front foot carries its share
+    of the weight with both CoPs moved by one common offset."""
+    ch, q = bent
+    z = np.zeros(19)
+    for share in (0.0, 0.3, 1.0):
+        # the static split takes the CoM of the moving links and the total mass; the motion
+        # split the ground wrench of the tree, which also holds the welded toe link's
+        # weight: the CoP offsets differ by its lever, measured < 1 mm, hence 0.02 N m
+        np.testing.assert_allclose(ch.motion_split_wrench(q, z, z, share),
+                                   ch.load_split_wrench(q, share), atol=0.02)

@@ -112,7 +112,8 @@ def test_preset_controller_settings_apply_before_set():
     from aaubot.walk.runner import gait_preset_control
 
     pc = gait_preset_control("dynamic")
-    assert pc == {"strategy_a.dsp_model": "flat_feet", "torso.enabled": False}
+    assert pc == {"strategy_a.dsp_model": "flat_feet", "torso.enabled": False,
+                  "strategy_a.dynamic_feedforward": True, "strategy_a.ssp_r_scale": 0.3}
     assert build_tree({}, pc)["control"]["torso"]["enabled"] is False
     assert build_tree({"control.torso.enabled": "true"}, pc)["control"]["torso"]["enabled"]
     assert build_tree({}, gait_preset_control("stand"))["control"]["strategy_a"][

@@ -97,6 +97,9 @@ class StrategyAConfig:
     kalman_q_velocity: float = 1e-3  # ... and rates (KA3)
     dsp_force_gain_per_s: float = 10.0  # integral gain of the front-foot wrench loop (DSP)
     dsp_share_feedback: bool = True  # split the feedback's ground-wrench change by the share
+    dynamic_feedforward: bool = False  # scheduled: inverse dynamics of the reference (KA5)
+    ssp_r_scale: float = 1.0  # scheduled single-support designs: R times this (KA6)
+    dsp_r_scale: float = 1.0  # scheduled double-support designs: R times this
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -119,7 +122,9 @@ class StrategyAConfig:
                    float(d.get("kalman_q_position", 1e-8)),
                    float(d.get("kalman_q_velocity", 1e-3)),
                    float(d.get("dsp_force_gain_per_s", 10.0)),
-                   bool(d.get("dsp_share_feedback", True)))
+                   bool(d.get("dsp_share_feedback", True)),
+                   bool(d.get("dynamic_feedforward", False)),
+                   float(d.get("ssp_r_scale", 1.0)), float(d.get("dsp_r_scale", 1.0)))
 
 
 def _choice(d: dict, key: str, allowed: tuple[str, ...]) -> str:
@@ -138,7 +143,9 @@ def design_weights(cfg: StrategyAConfig) -> dict[str, DesignWeights]:
     r_l = r_r[MIRROR]
     mk = lambda q, r: DesignWeights(q, r[ACT], cfg.integral_weight,  # noqa: E731
                                     cfg.kalman_q_position, cfg.kalman_r, cfg.kalman_q_velocity)
-    return {SSP_R: mk(q_r, r_r), SSP_L: mk(q_l, r_l), DSP: mk((q_r + q_l) / 2, (r_r + r_l) / 2)}
+    rs, rd = cfg.ssp_r_scale, cfg.dsp_r_scale
+    return {SSP_R: mk(q_r, r_r * rs), SSP_L: mk(q_l, r_l * rs),
+            DSP: mk((q_r + q_l) / 2, (r_r + r_l) / 2 * rd)}
 
 
 class SupportLQG:
@@ -275,24 +282,45 @@ class StrategyA:
             self.u = self._feedforward(self.design, tr.q_rad[0], 0)
             self._th_hat = None
             self._thd_hat = np.zeros(N_JOINTS)
+            self._qdd_ref = np.gradient(tr.qd_rad_s, self.period_s, axis=0) \
+                if tr.n > 1 else np.zeros_like(tr.qd_rad_s)
             self._z = np.zeros(N_JOINTS)
             self._w_int = np.zeros(6)
 
-    def _feedforward(self, d: Design, r_full: np.ndarray, k: int) -> np.ndarray:
+    def _feedforward(self, d: Design, r_full: np.ndarray, k: int,
+                     rd: np.ndarray | None = None, rdd: np.ndarray | None = None) -> np.ndarray:
         """Steady torque (17,) at the reference pose: the support model's gravity torque in
         single support, the flat-feet static torque with the planned load split in double
-        support (:mod:`aaubot.dynamics.closed_chain_linear`)."""
+        support (:mod:`aaubot.dynamics.closed_chain_linear`).  With ``dynamic_feedforward``
+        and the reference rates ``rd`` and accelerations ``rdd`` (KA5): the inverse dynamics
+        of the reference motion instead, M r'' + V + G + D r' on the support model (single
+        support) or on the closed chain with the motion's ground wrench split by the load
+        share (:meth:`FlatFeetChain.motion_split_wrench`)."""
         from aaubot.dynamics.linear import operating_torque_nm
 
+        dyn_ff = self.cfg.dynamic_feedforward and rd is not None and rdd is not None
+        toes = [t.index for t in TOES]
         if d.kind == DSP:
             ch = self.schedule.chain
             r = r_full.copy()
-            r[[t.index for t in TOES]] = 0.0
-            w = ch.load_split_wrench(r, self.schedule.front_share(k))
+            r[toes] = 0.0
+            s = self.schedule.front_share(k)
+            if dyn_ff:
+                v, a = rd.copy(), rdd.copy()
+                v[toes] = a[toes] = 0.0
+                w = ch.motion_split_wrench(r, v, a, s)
+                u = ch.motion_torque_nm(r, v, a, w)
+            else:
+                w = ch.load_split_wrench(r, s)
+                u = ch.static_torque_nm(r, w)
             self._w_des = w
-            return ch.static_torque_nm(r, w)
-        dyn = self._ssp_dyn["left" if d.kind == SSP_L else "right"]
-        return operating_torque_nm(dyn, r_full, ACTUATED)[ACT]
+        else:
+            dyn = self._ssp_dyn["left" if d.kind == SSP_L else "right"]
+            if dyn_ff:
+                u = (dyn.inverse_dynamics_nm(r_full, rd, rdd) + dyn.friction_torque_nm(rd))[ACT]
+            else:
+                u = operating_torque_nm(dyn, r_full, ACTUATED)[ACT]
+        return u
 
     def _transfer_integral(self, old: Design, new: Design) -> None:
         """Bumpless switch between designs: the integral state is re-set so that the new
@@ -353,7 +381,8 @@ class StrategyA:
         u_fb = -d.L @ dx - d.Li @ (d.Hz @ self._z)
         if d.wrench_filter is not None:
             u_fb = d.wrench_filter @ u_fb
-        u = self._feedforward(d, r_f, ref.index) + u_fb
+        rdd = self._qdd_ref[min(ref.index, len(self._qdd_ref) - 1)]
+        u = self._feedforward(d, r_f, ref.index, rd_f, rdd) + u_fb
         kf = self.cfg.dsp_force_gain_per_s
         if d.kind == DSP and kf > 0 and snap is not None:
             e = self._w_des - self._front_wrench_measured(snap, body)

@@ -169,6 +169,46 @@ class FlatFeetChain:
         R = pf.rotation
         return np.concatenate([R.T @ fw, R.T @ mw])
 
+    def motion_split_wrench(self, theta, theta_dot, theta_ddot, front_share: float
+                            ) -> np.ndarray:
+        """Front sole wrench (6, LOCAL) for a *moving* double support (KA5): the total
+        ground wrench (F, M_O) the motion needs (Newton-Euler, :meth:`PinnedToeDynamics.
+        ground_wrench`) has its ZMP p on the sole plane (M_O = p x F + M_p, M_p vertical);
+        the front foot takes ``front_share`` of F at its contact centre moved by the common
+        offset d = p - (s c_f + (1 - s) c_r), and ``front_share`` of M_p.  At rest this is
+        :meth:`load_split_wrench`."""
+        if not 0.0 <= front_share <= 1.0:
+            raise ConfigError(f"front load share must lie in [0, 1], got {front_share!r}")
+        s = float(front_share)
+        F, M = self.dyn.ground_wrench(theta, theta_dot, theta_ddot)
+        pf, pr = self.sole_placement(theta, self.front), self.sole_placement(theta, self.root)
+        cf = pf.act(self.contact_centre_in_sole_m)
+        cr = pr.act(self.contact_centre_in_sole_m)
+        z = pf.translation[2]
+        if F[2] <= 1e-6:
+            raise ConfigError(f"motion needs a floor pull (F_z = {F[2]:.3g} N): no split")
+        p = np.array([(z * F[0] - M[1]) / F[2], (M[0] + z * F[1]) / F[2], z])
+        Mp = M - np.cross(p, F)
+        d = p - (s * cf + (1 - s) * cr)
+        d[2] = 0.0
+        ff = s * F
+        mf = np.cross(cf + d - pf.translation, ff) + s * Mp
+        R = pf.rotation
+        return np.concatenate([R.T @ ff, R.T @ mf])
+
+    def motion_torque_nm(self, theta, theta_dot, theta_ddot, front_wrench,
+                         friction: bool = True) -> np.ndarray:
+        """u (17,) = [M theta'' + V + G + D theta' - J_f^T w]_actuated: the torque that
+        makes an admissible motion (J_c theta'' + gamma = 0) with the front sole wrench w
+        (KA5; the toe rows are the locks').  ``friction`` adds the viscous D theta'
+        (eq. 5.26)."""
+        d = self.dyn
+        tau = d.inverse_dynamics_nm(theta, theta_dot, theta_ddot)
+        if friction:
+            tau = tau + d.friction_torque_nm(theta_dot)
+        tau = tau - self.front_jacobian(theta).T @ np.asarray(front_wrench, float)
+        return tau[ACT_INDEX]
+
     def static_torque_nm(self, theta, front_wrench) -> np.ndarray:
         """u_0 (17,) = [G - J_f^T w]_actuated (module docstring)."""
         d = self.dyn

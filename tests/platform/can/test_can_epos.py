@@ -332,3 +332,15 @@ def test_mixed_modes_and_a_mode_switch_never_run_a_stale_setpoint():
         assert not p.driver.safe and not any(e._fault_code for e in emus.values())
     finally:
         p.close()
+
+
+def test_close_leaves_every_amplifier_disabled():
+    """An orderly close (control word 0 on every bus, simulated bus time): every emulated
+    amplifier ends with its power stage off."""
+    p = _platform("all", 250.0, buses=(2, 3))
+    try:
+        run_throughput_test(p, 10)
+        assert all(e.enabled for e in p.emulators.values())  # the test is not trivial
+    finally:
+        p.close()
+    assert not any(e.enabled for e in p.emulators.values())

@@ -25,3 +25,16 @@ def test_up_runs_reports_and_goes_safe_on_unplug(capsys):
     assert statuses and statuses[0]["cycle"] > 0
     assert any("IMU disconnected" in f for f in final["faults"]), final["faults"]
     assert final["amplifiers_enabled_at_exit"] == []
+
+
+def test_up_clean_run_exits_0_with_every_amplifier_disabled(capsys):
+    """No fault: exit 0 and no amplifier left enabled.  Repeated because the failure it
+    guards against was a race: the closing NMT "enter pre-operational" overtook the
+    closing control word in the emulated nodes, so a run left 3-18 of 23 power stages on
+    about every second time (exit 1)."""
+    for _ in range(3):
+        code = main(["platform", "up", "--emulate", "--seconds", "1.5", "--json"])
+        final = [json.loads(line) for line in capsys.readouterr().out.splitlines()
+                 if line.startswith("{")][-1]
+        assert final["faults"] == [] and final["amplifiers_enabled_at_exit"] == []
+        assert code == 0

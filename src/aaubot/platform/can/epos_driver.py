@@ -762,17 +762,21 @@ class EposDriver:
             raise DeviceError(f"EPOS driver is in its safe state: {self.faults[0].detail}")
 
     def close(self) -> None:
-        """Disable the amplifiers, stop the nodes and release the buses' listeners."""
+        """Disable the amplifiers (control word 0 on every bus) and release the buses'
+        listeners.  The nodes stay operational with their power stages off.
+
+        No NMT "enter pre-operational" after it: queued together, the NMT command (COB-ID
+        0x000) wins arbitration over the control word (0x501), the nodes enter
+        pre-operational first and then ignore the control word, a PDO (firmware
+        specification 11.3) -- `platform up` left 3-18 amplifiers enabled that way."""
         for link in self.links.values():
             if not link.bus_off:
                 try:
                     link.bus.send(can.Message(arbitration_id=COB_CONTROLWORD,
                                               is_extended_id=False,
                                               data=self._control_payload(link.number, 0)))
-                    link.bus.send(can.Message(arbitration_id=COB_NMT, is_extended_id=False,
-                                              data=bytes([0x80, 0])))
                 except can.CanError:
-                    pass
+                    pass  # a dead bus: nothing more can be said to its nodes
             if link.notifier is not None:
                 link.notifier.stop(1.0)
 

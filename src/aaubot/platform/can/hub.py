@@ -40,6 +40,8 @@ RECORD = struct.Struct("<BBBBHHd8s")
 HELLO, FRAME, TX_DONE, ERROR_FRAME, HELLO_ACK = 1, 2, 3, 4, 5
 FLAG_REMOTE, FLAG_REPLACE = 1, 2
 FLAG_FIFO = 1
+SHUTDOWN_DRAIN_S = 0.5
+"""How long a closing client waits for its queued frames to be transmitted."""
 
 
 def _pack(kind: int, bus: int, msg: can.Message | None, flags: int = 0, sub: int = 0,
@@ -264,6 +266,10 @@ class HubCanBus(can.BusABC):
         self.bus_off = False
         self.connected = True
         self.latency_samples_s: list[float] = []
+        self._sent = 0  # frames handed to the hub, and their transmissions confirmed
+        self._transmitted = 0
+        self._replacing = False  # mailbox updates may never be transmitted: no count
+        self._tx_cond = threading.Condition()
         self.sock.sendall(RECORD.pack(HELLO, bus_no, FLAG_FIFO if fifo else 0, 0, 0, 0,
                                       time.monotonic(), name.encode()[:8].ljust(8, b"\0")))
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
@@ -286,6 +292,9 @@ class HubCanBus(can.BusABC):
                                   is_remote_frame=bool(flags & FLAG_REMOTE), timestamp=t,
                                   is_error_frame=kind == ERROR_FRAME, channel=self.channel)
                 if kind == TX_DONE:
+                    with self._tx_cond:
+                        self._transmitted += 1
+                        self._tx_cond.notify_all()
                     self._call(self._tx_listeners, msg)
                     if not self._receive_own:
                         continue
@@ -297,6 +306,8 @@ class HubCanBus(can.BusABC):
         except OSError:
             pass
         self.connected = False
+        with self._tx_cond:
+            self._tx_cond.notify_all()
 
     def _call(self, listeners: list[Callable[[can.Message], None]], msg: can.Message) -> None:
         for fn in listeners:
@@ -321,6 +332,11 @@ class HubCanBus(can.BusABC):
         try:
             with self._send_lock:
                 self.sock.sendall(rec)
+                if flags & FLAG_REPLACE:
+                    self._replacing = True
+                else:
+                    with self._tx_cond:
+                        self._sent += 1
         except OSError as exc:
             self.connected = False
             raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
@@ -341,7 +357,26 @@ class HubCanBus(can.BusABC):
         except queue.Empty:
             return None, False
 
+    def wait_transmitted(self, timeout_s: float) -> bool:
+        """Block until every frame this client sent has been on the wire (the hub's
+        transmit confirmations), at most ``timeout_s``; False on timeout or a lost hub.
+        Not for a client that sent mailbox updates (a replaced frame is never sent)."""
+        deadline = time.monotonic() + timeout_s
+        with self._tx_cond:
+            while self._transmitted < self._sent and self.connected:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._replacing:
+                    return False
+                self._tx_cond.wait(left)
+            return self._transmitted >= self._sent
+
     def shutdown(self) -> None:
+        """Close the connection once the frames already sent are on the wire (at most
+        ``SHUTDOWN_DRAIN_S``): the hub drops a departed client's queued frames, and the
+        last frames are often the ones that matter -- the closing control word that
+        switches the amplifiers off."""
+        if self.connected and not self._is_shutdown:
+            self.wait_transmitted(SHUTDOWN_DRAIN_S)
         try:
             self.sock.shutdown(socket.SHUT_RDWR)
         except OSError:

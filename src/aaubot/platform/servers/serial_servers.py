@@ -165,6 +165,7 @@ class FtsServer(_SerialServer):
 
     def publish(self) -> None:
         v = self.value
+        problem = None  # the message says what is wrong now, or that all stream again
         for d in self.drivers:
             k = self.slot_of[id(d)]
             st = d.status()
@@ -178,12 +179,13 @@ class FtsServer(_SerialServer):
                 amp["sw_id"] = r.sw_id
                 amp["counter"] = r.counter
             health = serial_health(st.state)
-            if health is not DeviceHealth.OK:
-                self.message = st.last_error or f"FTS {d.port}: {st.state.value}"
+            if health is not DeviceHealth.OK and problem is None:
+                problem = st.last_error or f"FTS {d.port}: {st.state.value}"
             slot = device_slot(DeviceKind.FTS, k)
             write_device(self.segment, slot, health, st.samples, st.lost_samples,
                          0 if r is None else int(r.received_s * 1e9),
                          self.device_rate(slot, st.samples))
+        self.message = problem or f"{len(self.drivers)} FTS amplifiers streaming"
         for idx, reader in self.feet.items():
             foot = v["foot"][idx]
             w = reader.wrench(max_age_s=self.foot_max_age_s)
@@ -238,8 +240,8 @@ class ImuServer(_SerialServer):
             v["packet_counter"] = r.data.packet_counter or 0
         health = serial_health(st.state)
         v["valid"] = r is not None and health is DeviceHealth.OK
-        if health is not DeviceHealth.OK:
-            self.message = st.last_error or f"IMU: {st.state.value}"
+        self.message = "IMU streaming" if health is DeviceHealth.OK else (
+            st.last_error or f"IMU: {st.state.value}")
         self.segment.write("imu", v)
         slot = device_slot(DeviceKind.IMU, 0)
         write_device(self.segment, slot, health, st.samples, st.lost_samples,

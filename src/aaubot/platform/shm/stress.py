@@ -73,6 +73,13 @@ def run_writer(name: str, seconds: float, ready=None) -> int:
     return k
 
 
+STRESS_READ_TIMEOUT_S = 2.0
+"""The locked reader's patience: the stress writer writes back to back, so whenever the OS
+deschedules it, it is most likely mid-write (counter odd), and with three busy processes on
+two cores that can last tens of milliseconds -- longer than the platform's 50 ms stuck-writer
+timeout, which a 250 Hz server never comes near (and which has its own test)."""
+
+
 def run_reader(name: str, seconds: float, locked: bool, ready=None) -> StressResult:
     """Read ``epos`` for ``seconds`` with (``locked``) or without the sequence lock."""
     seg = Segment.attach(name, readonly=True)
@@ -88,7 +95,7 @@ def run_reader(name: str, seconds: float, locked: bool, ready=None) -> StressRes
         for _ in range(32):
             if locked:
                 before = rec.sequence
-                value, seq = rec.read()
+                value, seq = rec.read(STRESS_READ_TIMEOUT_S)
                 if seq != before:
                     overlapped += 1
             else:

@@ -146,3 +146,25 @@ def test_motion_split_wrench_is_the_static_split_at_rest(bent):
         # weight: the CoP offsets differ by its lever, measured < 1 mm, hence 0.02 N m
         np.testing.assert_allclose(ch.motion_split_wrench(q, z, z, share),
                                    ch.load_split_wrench(q, share), atol=0.02)
+
+
+def test_gain_schedule_reuses_a_design_only_within_its_pose_and_share_tolerance(bent):
+    """Design reuse (``design_reuse_deg``): a knot takes an earlier design of the same kind
+    when every joint is within the tolerance and the load share within 0.02, never else."""
+    from aaubot.control.config import control_config
+    from aaubot.control.reference import standing
+    from aaubot.control.strategy_a import StrategyAConfig, design_weights
+    from aaubot.control.strategy_a_schedule import DSP, GainSchedule
+
+    _, q = bent
+    cfg = StrategyAConfig.from_dict(control_config()["strategy_a"])
+    gs = GainSchedule(standing(0.1, q), design_weights(cfg), 0.004, 2e4, 2.0, 0.2,
+                      reuse_deg=0.25)
+    d = gs.design(0)
+    s = d.front_share
+    dq = np.zeros(19)
+    dq[Joint.LEFT_KNEE_PITCH.index] = np.radians(0.2)
+    assert gs._reusable(DSP, q + dq, s) is d
+    assert gs._reusable(DSP, q + 2 * dq, s) is None  # 0.4 deg > 0.25 deg
+    assert gs._reusable(DSP, q + dq, s + 0.05) is None  # share off by more than 0.02
+    assert gs.designs_made == 1

@@ -28,6 +28,10 @@ Per support side (SSP-R, SSP-L) one discrete LQG on the 38-state model of eq. 5.
 * **Reference prefilter**: a first-order low-pass (``reference_filter_s``) shapes steps of
   the reference; an ankle step taken at once asks for more torque than a foot can take
   without rolling on its edge (m g x half the sole width ~ 18 N m), K10.
+* **Walking** (``dsp_model = "flat_feet"``, :mod:`aaubot.control.strategy_a_schedule`):
+  a gain schedule along the reference, the flat-feet closed chain in double support
+  (KA1-KA4); with ``dynamic_feedforward`` the steady torque is the reference's inverse
+  dynamics (KA5), ``ssp_r_scale`` / ``dsp_r_scale`` scale R of the scheduled designs (KA6).
 * **DSP blend** (eq. 5.31-5.33): ``u = rho u_L + (1 - rho) u_R`` with ``rho`` from the
   estimated ZMP's distances to the feet (``dsp_blend = "zmp"``), the FTS load share
   (``"force"``) or a constant (the seed's 0.5).  Both filters run every tick on the
@@ -100,6 +104,7 @@ class StrategyAConfig:
     dynamic_feedforward: bool = False  # scheduled: inverse dynamics of the reference (KA5)
     ssp_r_scale: float = 1.0  # scheduled single-support designs: R times this (KA6)
     dsp_r_scale: float = 1.0  # scheduled double-support designs: R times this
+    design_reuse_deg: float = 0.0  # schedule: reuse an earlier design within this (0: never)
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -124,7 +129,8 @@ class StrategyAConfig:
                    float(d.get("dsp_force_gain_per_s", 10.0)),
                    bool(d.get("dsp_share_feedback", True)),
                    bool(d.get("dynamic_feedforward", False)),
-                   float(d.get("ssp_r_scale", 1.0)), float(d.get("dsp_r_scale", 1.0)))
+                   float(d.get("ssp_r_scale", 1.0)), float(d.get("dsp_r_scale", 1.0)),
+                   float(d.get("design_reuse_deg", 0.0)))
 
 
 def _choice(d: dict, key: str, allowed: tuple[str, ...]) -> str:
@@ -277,7 +283,8 @@ class StrategyA:
             self.schedule = GainSchedule(tr, self._weights, self.period_s,
                                          self.cfg.flat_foot_stiffness_nm_per_rad,
                                          self.cfg.knot_spacing_deg, self.cfg.knot_share_step,
-                                         self.cfg.dsp_share_feedback)
+                                         self.cfg.dsp_share_feedback,
+                                         reuse_deg=self.cfg.design_reuse_deg)
             self.design = self.schedule.design(0)
             self.u = self._feedforward(self.design, tr.q_rad[0], 0)
             self._th_hat = None

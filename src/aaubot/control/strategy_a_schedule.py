@@ -5,7 +5,8 @@ that tick: where the planned support changes (single support left / right, doubl
 support), where the reference has moved more than ``knot_spacing_deg`` on some joint since
 the last knot, or (double support) the planned load share has changed by more than
 ``knot_share_step``.  A design is used from its knot to the next; designs are made when
-first needed and kept.
+first needed and kept; with ``reuse_deg`` > 0 a knot whose pose is within that of an earlier
+design's (every joint; same kind, load share within 0.02) takes that design instead.
 
 Designs (all discrete, ZOH at the control period, eq. 7.5; LQR eq. 7.6-7.7 with integral
 action, steady-state Kalman gain eq. 7.10-7.14 / K8):
@@ -167,7 +168,8 @@ class GainSchedule:
     def __init__(self, reference: Trajectory, weights: dict[str, DesignWeights],
                  period_s: float, flat_foot_stiffness_nm_per_rad: float,
                  knot_spacing_deg: float, knot_share_step: float, share_feedback: bool = True,
-                 share_blend_fraction: float = 0.3):
+                 share_blend_fraction: float = 0.3, reuse_deg: float = 0.0,
+                 reuse_share: float = 0.02):
         if not knot_spacing_deg > 0 or not knot_share_step > 0:
             raise ConfigError("strategy_a: knot_spacing_deg and knot_share_step must be > 0")
         self.reference = reference
@@ -214,6 +216,9 @@ class GainSchedule:
                     last = k
         self.knots = np.array(knots, dtype=int)
         self._designs: dict[int, Design] = {}
+        self._by_kind: dict[str, list[Design]] = {}
+        self.reuse_deg, self.reuse_share = float(reuse_deg), float(reuse_share)
+        self.reused = 0
 
     def _neighbour_share(self, segs, i, q) -> float:
         if 0 <= i < len(segs) and segs[i][2] != DSP:
@@ -250,12 +255,34 @@ class GainSchedule:
         """Load share of the chain's front (right) foot at tick k."""
         return 1.0 - self.left_share(k)
 
+    def _reusable(self, kind: str, q: np.ndarray, share: float) -> Design | None:
+        """A design made before at (nearly) this knot's pose: same kind, every joint within
+        ``reuse_deg``, load share within ``reuse_share`` (a periodic gait comes back to the
+        same poses every stride)."""
+        if not self.reuse_deg > 0:
+            return None
+        qc = np.asarray(q, float).copy()
+        qc[[t.index for t in TOES]] = 0.0
+        tol = np.radians(self.reuse_deg)
+        for d in self._by_kind.get(kind, ()):
+            th = d.theta0.copy()
+            th[[t.index for t in TOES]] = 0.0
+            if np.abs(th - qc).max() <= tol and (kind != DSP or abs(
+                    d.front_share - share) <= self.reuse_share):
+                return d
+        return None
+
     def design(self, k: int) -> Design:
         j = self.knot_of(k)
         d = self._designs.get(j)
         if d is None:
             q = self.reference.q_rad[j]
             kind = self.kind[j]
+            d = self._reusable(kind, q, self.front_share(j))
+            if d is not None:
+                self._designs[j] = d
+                self.reused += 1
+                return d
             if kind == DSP:
                 d = design_double_support(self.chain, q, self.front_share(j),
                                           self.weights[DSP], self.period_s, j,
@@ -265,11 +292,13 @@ class GainSchedule:
                 d = design_single_support(side, q, self.weights[kind], self.flat_foot_stiffness,
                                           self.period_s, j)
             self._designs[j] = d
+            self._by_kind.setdefault(kind, []).append(d)
         return d
 
     @property
     def designs_made(self) -> int:
-        return len(self._designs)
+        """Designs computed (reused ones not counted)."""
+        return sum(len(v) for v in self._by_kind.values())
 
 
 __all__ = ["DSP", "MIRROR", "SSP_L", "SSP_R", "Design", "DesignWeights", "GainSchedule",

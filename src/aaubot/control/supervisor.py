@@ -158,6 +158,7 @@ class Supervisor:
         self._last_time: float | None = None
         self._stale = 0
         self._last_command: CommandSet | None = None
+        self._window_qc = np.full(N_MOTORS, np.inf)  # following-error window per motor
         self._hold_position: np.ndarray | None = None
         self._dead = np.zeros(N_MOTORS, dtype=bool)
         self._any_dead = False
@@ -190,10 +191,7 @@ class Supervisor:
             return None
         q = snap.joint_position_rad[MOTOR_JOINT]
         err_qc = np.abs(last.position_rad - q) * self.qc_per_joint_rad  # NaN compares False
-        bad = ((last.mode == int(AmplifierMode.POSITION))
-               & (err_qc > self.config.following_error_qc)) | \
-            ((last.mode == int(AmplifierMode.VELOCITY))
-             & (err_qc > self.config.velocity_mode_window_qc))
+        bad = err_qc > self._window_qc  # the last command's windows (inf: not checked)
         if not bad.any():
             return None
         k = int(np.flatnonzero(bad)[0])
@@ -263,6 +261,10 @@ class Supervisor:
         else:
             cmd = self._limited(mode, position_rad, velocity_rad_s, current_a)
         self._last_command = cmd
+        self._window_qc = np.where(cmd.mode == int(AmplifierMode.POSITION),
+                                   self.config.following_error_qc,
+                                   np.where(cmd.mode == int(AmplifierMode.VELOCITY),
+                                            self.config.velocity_mode_window_qc, np.inf))
         return cmd
 
     def _limited(self, mode, position_rad, velocity_rad_s, current_a) -> CommandSet:

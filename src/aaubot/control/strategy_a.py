@@ -31,7 +31,11 @@ Per support side (SSP-R, SSP-L) one discrete LQG on the 38-state model of eq. 5.
 * **Walking** (``dsp_model = "flat_feet"``, :mod:`aaubot.control.strategy_a_schedule`):
   a gain schedule along the reference, the flat-feet closed chain in double support
   (KA1-KA4); with ``dynamic_feedforward`` the steady torque is the reference's inverse
-  dynamics (KA5), ``ssp_r_scale`` / ``dsp_r_scale`` scale R of the scheduled designs (KA6).
+  dynamics (KA5), ``ssp_r_scale`` / ``dsp_r_scale`` scale R of the scheduled designs (KA6);
+  the double support's FTS wrench loop (KA4) works on the less loaded foot
+  (``dsp_force_loop_foot = "lighter"``, KA7): the error is (1 - s_f) (w_f,des - w_f) +
+  s_f X (w_r - w_r,des), s_f the front foot's planned share, X the root-to-front wrench
+  transform, so the heavily loaded foot takes what the model misses.
 * **DSP blend** (eq. 5.31-5.33): ``u = rho u_L + (1 - rho) u_R`` with ``rho`` from the
   estimated ZMP's distances to the feet (``dsp_blend = "zmp"``), the FTS load share
   (``"force"``) or a constant (the seed's 0.5).  Both filters run every tick on the
@@ -105,6 +109,9 @@ class StrategyAConfig:
     ssp_r_scale: float = 1.0  # scheduled single-support designs: R times this (KA6)
     dsp_r_scale: float = 1.0  # scheduled double-support designs: R times this
     design_reuse_deg: float = 0.0  # schedule: reuse an earlier design within this (0: never)
+    support_ankle_r_scale: float = 1.0  # single support: R of the support ankle's 2 joints x this
+    dsp_force_loop_foot: str = "lighter"  # KA7: the KA4 loop on the lighter foot; "front"
+    liftoff_swing_integral: str = "drop"  # KA7: swing leg's integral torque at lift-off
 
     @classmethod
     def from_dict(cls, d: dict) -> StrategyAConfig:
@@ -130,7 +137,10 @@ class StrategyAConfig:
                    bool(d.get("dsp_share_feedback", True)),
                    bool(d.get("dynamic_feedforward", False)),
                    float(d.get("ssp_r_scale", 1.0)), float(d.get("dsp_r_scale", 1.0)),
-                   float(d.get("design_reuse_deg", 0.0)))
+                   float(d.get("design_reuse_deg", 0.0)),
+                   float(d.get("support_ankle_r_scale", 1.0)),
+                   _choice(d, "dsp_force_loop_foot", ("lighter", "front")),
+                   _choice(d, "liftoff_swing_integral", ("drop", "keep")))
 
 
 def _choice(d: dict, key: str, allowed: tuple[str, ...]) -> str:
@@ -147,10 +157,13 @@ def design_weights(cfg: StrategyAConfig) -> dict[str, DesignWeights]:
     q_r, r_r = SEED_Q * cfg.q_scale, SEED_R * cfg.r_scale
     q_l = np.concatenate([q_r[:N_JOINTS][MIRROR], q_r[N_JOINTS:][MIRROR]])
     r_l = r_r[MIRROR]
+    ankle = np.ones(N_JOINTS)  # SSP-R's support ankle (roll, pitch); SSP-L: the mirror
+    ankle[[Joint.RIGHT_ANKLE_ROLL.index, Joint.RIGHT_ANKLE_PITCH.index]] = \
+        cfg.support_ankle_r_scale
     mk = lambda q, r: DesignWeights(q, r[ACT], cfg.integral_weight,  # noqa: E731
                                     cfg.kalman_q_position, cfg.kalman_r, cfg.kalman_q_velocity)
     rs, rd = cfg.ssp_r_scale, cfg.dsp_r_scale
-    return {SSP_R: mk(q_r, r_r * rs), SSP_L: mk(q_l, r_l * rs),
+    return {SSP_R: mk(q_r, r_r * rs * ankle), SSP_L: mk(q_l, r_l * rs * ankle[MIRROR]),
             DSP: mk((q_r + q_l) / 2, (r_r + r_l) / 2 * rd)}
 
 
@@ -255,6 +268,8 @@ class StrategyA:
                         * desc.joint(s.joint).gear_ratio for s in MOTORS_BY_INDEX])
         self._amp_per_nm = 1.0 / (n_of * ktg)
         self._tau_max = np.array([desc.joint(j).max_torque_nm for j in ACTUATED])
+        legs = {"right": range(1, 7), "left": range(7, 13)}  # hip yaw .. ankle roll
+        self._leg_mask = {side: np.isin(ACT, list(ix)).astype(float) for side, ix in legs.items()}
         self.proposal = Proposal()
         self.proposal.mode[:] = int(AmplifierMode.CURRENT)
         self._col = np.array([list(ACT).index(j) for j in MOTOR_JOINT])
@@ -317,9 +332,11 @@ class StrategyA:
                 v[toes] = a[toes] = 0.0
                 w = ch.motion_split_wrench(r, v, a, s)
                 u = ch.motion_torque_nm(r, v, a, w)
+                self._w_tot_des = ch.motion_split_wrench(r, v, a, 1.0)
             else:
                 w = ch.load_split_wrench(r, s)
                 u = ch.static_torque_nm(r, w)
+                self._w_tot_des = ch.load_split_wrench(r, 1.0)
             self._w_des = w
         else:
             dyn = self._ssp_dyn["left" if d.kind == SSP_L else "right"]
@@ -332,11 +349,16 @@ class StrategyA:
     def _transfer_integral(self, old: Design, new: Design) -> None:
         """Bumpless switch between designs: the integral state is re-set so that the new
         design's integral torque L_i H_z z equals the old one's (plus the foot-wrench
-        loop's, which a single support does not have) in the least-squares sense."""
+        loop's, which a single support does not have) in the least-squares sense.  With
+        ``liftoff_swing_integral = "drop"`` (KA7) the swing leg's entries of that torque are
+        dropped at lift-off: in double support they held the leg's share of the load and
+        internal forces, in the air they push the lifting foot into the floor."""
         tau = old.Li @ (old.Hz @ self._z)
         if old.wrench_map is not None and new.kind != DSP:
             tau = tau + old.wrench_map @ self._w_int
             self._w_int = np.zeros(6)
+            if self.cfg.liftoff_swing_integral == "drop":
+                tau = tau * (1.0 - self._leg_mask["right" if new.kind == SSP_L else "left"])
         zc = np.linalg.lstsq(new.Li, tau, rcond=None)[0]
         self._z = new.Hz.T @ zc
 
@@ -344,10 +366,14 @@ class StrategyA:
         """Floor wrench on the chain's front (right) foot about its sole frame origin, foot
         axes, from its FTS (the foot below the sensor in equilibrium, as in
         :mod:`aaubot.control.zmp_estimator`)."""
+        return self._sole_wrench_measured(snap, body, self.schedule.chain.front)
+
+    def _sole_wrench_measured(self, snap: SensorSnapshot, body, side: str) -> np.ndarray:
+        """Floor wrench on ``side``'s foot about its sole frame origin, its foot axes."""
         from aaubot.control.zmp_estimator import G_VEC
 
-        foot = body.feet[self.schedule.chain.front]
-        w = snap.fts_right if self.schedule.chain.front == "right" else snap.fts_left
+        foot = body.feet[side]
+        w = snap.fts_right if side == "right" else snap.fts_left
         R = foot.rotation
         g_loc = R.T @ (self.estimator.foot_mass_kg * G_VEC)
         s_loc = R.T @ (foot.fts_position_m - foot.sole_position_m)
@@ -355,6 +381,16 @@ class StrategyA:
         f = np.asarray(w.force_n, float) - g_loc
         m = np.asarray(w.moment_nm, float) - np.cross(c_loc - s_loc, g_loc)
         return np.concatenate([f, m + np.cross(s_loc, f)])
+
+    def _root_wrench_in_front_frame(self, snap: SensorSnapshot, body) -> np.ndarray:
+        """The root foot's measured floor wrench moved to the front sole frame (origin and
+        axes): F = R_r f_r, M = R_r m_r + (p_r - p_f) x F, then R_f^T."""
+        ch = self.schedule.chain
+        wr = self._sole_wrench_measured(snap, body, ch.root)
+        fr, ff = body.feet[ch.root], body.feet[ch.front]
+        F = fr.rotation @ wr[:3]
+        M = fr.rotation @ wr[3:] + np.cross(fr.sole_position_m - ff.sole_position_m, F)
+        return np.concatenate([ff.rotation.T @ F, ff.rotation.T @ M])
 
     def _update_scheduled(self, theta: np.ndarray, ref: ReferenceSample,
                           snap: SensorSnapshot | None = None, body=None) -> np.ndarray:
@@ -393,6 +429,13 @@ class StrategyA:
         kf = self.cfg.dsp_force_gain_per_s
         if d.kind == DSP and kf > 0 and snap is not None:
             e = self._w_des - self._front_wrench_measured(snap, body)
+            if self.cfg.dsp_force_loop_foot == "lighter":
+                # the loop on the lighter foot: the front share s_f weights the root foot's
+                # error, X (w_root - w_root_des) with X w_root_des = W_total - w_des
+                sf = self.schedule.front_share(ref.index)
+                e_root = self._root_wrench_in_front_frame(snap, body) - (self._w_tot_des
+                                                                        - self._w_des)
+                e = (1.0 - sf) * e + sf * e_root
             self._w_int = self._w_int + T * kf * e
             u = u + d.wrench_map @ self._w_int
         else:

@@ -763,12 +763,10 @@ class EposDriver:
 
     def close(self) -> None:
         """Disable the amplifiers (control word 0 on every bus) and release the buses'
-        listeners.  The nodes stay operational with their power stages off.
-
-        No NMT "enter pre-operational" after it: queued together, the NMT command (COB-ID
-        0x000) wins arbitration over the control word (0x501), the nodes enter
-        pre-operational first and then ignore the control word, a PDO (firmware
-        specification 11.3) -- `platform up` left 3-18 amplifiers enabled that way."""
+        listeners.  The nodes stay operational with their power stages off (nothing sends
+        PDOs after this; an NMT "enter pre-operational" would only race the control word,
+        which as a PDO a pre-operational node ignores, firmware specification 11.3).  The
+        buses' ``shutdown()`` must let the frame out (a hub client drains its queue)."""
         for link in self.links.values():
             if not link.bus_off:
                 try:

@@ -197,6 +197,9 @@ class CanServer:
         cyc["lockstep"] = self.lockstep
         cyc["safe_state"] = self.driver.safe
         cyc["mode"] = int(self.plan.position_mode)  # per-motor modes: the command ring
+        if cyc["safe_state"] and self.driver.faults:
+            # the reason first: whoever sees safe_state finds why in the status message
+            self._status(f"SAFE STATE: {self.fault or self.driver.faults[0].detail}")
         self.segment.write("cycle", cyc)
 
     def _command_wait(self, deadline: float | None) -> RingCommand | None:

@@ -22,3 +22,66 @@ def test_strategy_a_walks_two_dynamic_steps_without_a_fall():
     # measured 0.93 (the ZMP sits on the sole edge at lift-off and touchdown); the fall
     # before had 0.89 up to its fall
     assert s["zmp_inside_support_fraction"] > 0.9
+
+
+@pytest.mark.slow
+def test_strategy_a_walks_the_static_gaits_first_step_and_lands():
+    """KA7: with the KA4 wrench loop on the front foot only, the root foot took the model's
+    whole error after the first touchdown, unloaded, rolled 17 deg and the robot fell at
+    53.4 s; with the loop on the lighter foot the first step and the landing must hold."""
+    from aaubot.walk.runner import WalkOptions, run_walk
+
+    r = run_walk(WalkOptions(gait="static", steps=2, strategy="A", seconds=56.0, video=False,
+                             plots=False, mcap=False, progress=False))
+    s = r.summary
+    assert not s["fell"]
+    assert s["steps_completed"] == 1
+    # measured 0.077 deg RMS / 0.59 deg max; the run that fell had 0.80 / 22.8 deg
+    assert s["joint_tracking_rms_deg"] < 0.3
+    assert s["joint_tracking_max_deg"] < 2.0
+
+
+def test_root_wrench_moved_to_the_front_frame_sums_to_the_weight():
+    """KA7's wrench transform on the virtual robot standing in the bent-knee start pose:
+    front FTS wrench + the root's moved to the front sole frame = the whole floor wrench,
+    i.e. the weight (F_z = m g) at the CoM's ground projection (the static split with the
+    front share 1, :meth:`FlatFeetChain.load_split_wrench`)."""
+    import numpy as np
+
+    from aaubot.control.loop import ControlLoop
+    from aaubot.control.supervisor import Supervisor, SupervisorConfig
+    from aaubot.walk.config import build_tree
+    from aaubot.walk.runner import (
+        gait_preset_control,
+        make_controller,
+        make_robot,
+        plan_reference,
+    )
+
+    tree = build_tree({}, gait_preset_control("static-fast"))
+    ref, _ = plan_reference(tree, "static-fast", 2, 0.6)
+    robot = make_robot("sim", tree, ref.q_rad[0])
+    ctrl = make_controller("A", tree, ref.q_rad[0])
+    loop = ControlLoop(robot, ctrl, Supervisor(SupervisorConfig.from_dict(
+        tree["control"]["supervisor"])), ref)
+    loop.reset()
+    got = []
+
+    def hook(k, snap, cmd):
+        if k >= 100:  # after 0.4 s, settled
+            body = ctrl.diag.body
+            got.append(ctrl._front_wrench_measured(snap, body)
+                       + ctrl._root_wrench_in_front_frame(snap, body))
+        return False
+
+    loop.run(ticks=150, on_tick=hook)
+    robot.close()
+    w = np.mean(got, axis=0)
+    q = ref.q_rad[0].copy()
+    q[[0, 13]] = 0.0
+    w_total = ctrl.schedule.chain.load_split_wrench(q, 1.0)
+    # measured: force within 0.4 N, moments within 0.5 N m (the robot settles with small
+    # joint errors held by gear friction); 3 N / 1.5 N m leave room for that and still
+    # catch a wrong lever: the root foot carries ~300 N at 0.16 m, ~50 N m
+    np.testing.assert_allclose(w[:3], w_total[:3], atol=3.0)
+    np.testing.assert_allclose(w[3:], w_total[3:], atol=1.5)

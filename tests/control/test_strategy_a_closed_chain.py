@@ -108,11 +108,13 @@ def test_strategy_a_stands_and_shifts_its_weight_in_the_bent_knee_start_pose():
                              video=False, plots=False, mcap=False, progress=False))
     s = r.summary
     assert not s["fell"]
-    # measured 0.16 deg RMS; 0.5 deg is the seed's tracking goal of 1 deg halved, well
-    # below the 1.15 deg of the SSP-blend design by its fall at 2.2 s
+    # measured 0.16 deg RMS (0.15 with KA7 and the preset's 20 1/s wrench loop); 0.5 deg
+    # is the seed's tracking goal of 1 deg halved, well below the 1.15 deg of the
+    # SSP-blend design by its fall at 2.2 s
     assert s["joint_tracking_rms_deg"] < 0.5
-    # the true ZMP inside the planned support polygon (measured 0.978: it touches the
-    # single-support polygon's edge within 5 mm right at lift-off, min margin -1e-5 m)
+    # the true ZMP inside the planned support polygon (measured 0.978, 0.983 with KA7: it
+    # touches the single-support polygon's edge within 5 mm right at lift-off, min margin
+    # -1e-5 m; with KA7 at the default 10 1/s loop -0.015 m, hence the preset's 20 1/s)
     assert s["zmp_inside_support_fraction"] > 0.95
     assert s["min_zmp_margin_m"] > -0.005
 

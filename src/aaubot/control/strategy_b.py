@@ -17,6 +17,7 @@ With the torso controller disabled, joints 16 and 17 run in the posture mode as 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +112,7 @@ class StrategyB:
         if self.torso is not None:
             idx = self._torso_idx
             meas = snap.joint_position_rad[idx]
-            if np.all(np.isfinite(meas)):
+            if math.isfinite(meas[0] + meas[1]):  # both encoders read
                 current = self.torso.update(meas, q_cmd[idx])
                 p.mode[TORSO_MOTORS] = int(AmplifierMode.CURRENT)
                 p.current_a[TORSO_MOTORS] = current

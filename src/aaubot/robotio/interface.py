@@ -101,12 +101,14 @@ class CommandSet:
                 raise ValueError(f"CommandSet.{name} must have shape ({N_MOTORS},)")
         # fast path (every control tick builds one): a sum of squares is finite only if
         # every element is; overflow or a non-finite value falls through to the exact check
-        p, v, c = (np.asarray(x, dtype=float) for x in
-                   (self.position_rad, self.velocity_rad_s, self.current_a))
-        if math.isfinite(p @ p + v @ v + c @ c):
-            return
+        p, v, c = self.position_rad, self.velocity_rad_s, self.current_a
+        try:
+            if math.isfinite(p @ p + v @ v + c @ c):
+                return
+        except TypeError:  # not arrays (lists): the exact check below converts
+            pass
         for name, x in (("position_rad", p), ("velocity_rad_s", v), ("current_a", c)):
-            if not np.all(np.isfinite(x)):
+            if not np.all(np.isfinite(np.asarray(x, dtype=float))):
                 raise ValueError(f"CommandSet.{name} contains NaN or inf")
 
     @classmethod

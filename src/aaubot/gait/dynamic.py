@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aaubot.gait.geometry import GaitGeometry, StepFrame, default_geometry
+from aaubot.gait.geometry import GaitGeometry, WalkSteps, default_geometry
 from aaubot.gait.params import GaitParameters
 from aaubot.gait.static import DEG, StepWriter, Values, _phase, _upper_body_knots
 from aaubot.gait.task import Segment, TaskPlan
@@ -61,22 +61,11 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         t += params.hold_time_s
         w.hold_all(t, state)
         w.segments.append(Segment(0.0, t, _phase("DSP", "right")))
-    toe_x = {"right": zero, "left": zero}
-    kinds = ["start"] + ["regular"] * steps + ["stop"]
-    for k, kind in enumerate(kinds):
-        swing = "right" if k % 2 == 0 else "left"
-        stance = "left" if swing == "right" else "right"
-        mirror = 1 if swing == "right" else -1
-        dur = T * (f_start if kind != "regular" else 1.0)
-        s = dur / T
-        t1, t2, t3, t4 = t, t + T_dsp * s, t + T_max * s, t + dur
-        frame = StepFrame(0.0, 0.0, mirror)
-        oy = half_w if stance == "left" else -half_w
-        ox = toe_x[stance]
-        frame = StepFrame(ox, oy, mirror)
-        travel = 0.5 * L if kind != "regular" else L
-        xs = -l_at - (zero if kind == "start" else 0.5 * L)
-        xe = xs + travel
+    walk = WalkSteps(steps, t, T, T_dsp, T_max, f_start, L, half_w, l_at, zero)
+    for step in walk:
+        kind, frame, (t1, t2, t3, t4) = step.kind, step.frame, step.times_s
+        swing, stance = frame.swing, frame.stance
+        travel, xs, xe = step.travel_m, step.x_start_m, step.x_end_m
         roll = kind != "start"
         tb = theta_b if roll else zero
         sw = swing
@@ -129,7 +118,6 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         w.segments.append(Segment(t1, t2, _phase("DSP", swing, toe=roll),
                                   rolling=swing if roll else None))
         w.segments.append(Segment(t2, t4, _phase("SSP", stance)))
-        toe_x[swing] = ox + xe + l_at
         state[f"{sw}_ankle_x"] = frame.x(xe)
         state["waist_x"] = frame.x(-l_at + (v.torso_x_m if kind == "stop" else x_te))
         state["waist_y"] = frame.y(-half_w)
@@ -137,8 +125,8 @@ def build_seed_dynamic(params: GaitParameters, steps: int = 2, batch: dict | Non
         off = v.arm_offset_deg * DEG
         amp = zero if kind == "stop" else v.arm_amplitude_deg * DEG
         state[f"{sw}_arm"], state[f"{stance}_arm"] = off + amp, off - amp
-        t = t4
-    last = "right" if (len(kinds) - 1) % 2 == 0 else "left"
+    t = walk.end_s
+    last = walk.last_swing
     t_end = t + T_dsp * f_start
     w.hold_all(t_end, state)
     w.segments.append(Segment(t, t_end, _phase("DSP", last)))

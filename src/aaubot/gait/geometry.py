@@ -95,6 +95,61 @@ class StepFrame:
         return "left" if self.mirror > 0 else "right"
 
 
+@dataclass(frozen=True)
+class WalkStep:
+    """One step of a walk: its kind (``start`` / ``regular`` / ``stop``), knot times t1 (the
+    double support begins) .. t4 (touchdown), the step frame at the stance toe, and the swing
+    ankle's x in that frame at lift-off (``x_start_m``) and touchdown (``x_end_m``)."""
+
+    kind: str
+    times_s: tuple
+    frame: StepFrame
+    travel_m: object
+    x_start_m: object
+    x_end_m: object
+
+
+class WalkSteps:
+    """The step sequence every gait generator walks (seed 6.3.6): a start half step (the
+    right foot), ``steps`` full steps, a stop half step; start and stop last
+    ``start_time_factor`` x T_step; each step is T_DSP double support, then single support
+    with the swing foot highest at T_max.  The swing foot travels l_step, from half a step
+    behind the stance toe to half a step ahead (G2).  Iterating yields :class:`WalkStep`;
+    after each, the swing toe has moved (``toe_x_m``) and the clock (``end_s``) is at its
+    touchdown.  ``zero`` carries the candidates' batch shape."""
+
+    def __init__(self, steps: int, start_s: float, step_time_s: float, dsp_time_s: float,
+                 max_time_s: float, start_time_factor: float, step_length_m, half_width_m,
+                 l_at_m: float, zero=0.0):
+        self.kinds = ["start"] + ["regular"] * steps + ["stop"]
+        self._T, self._T_dsp, self._T_max = step_time_s, dsp_time_s, max_time_s
+        self._f_start = start_time_factor
+        self._L, self._half_w, self._l_at, self._zero = step_length_m, half_width_m, l_at_m, zero
+        self.toe_x_m = {"right": zero, "left": zero}
+        self.end_s = start_s
+
+    @property
+    def last_swing(self) -> str:
+        return "right" if (len(self.kinds) - 1) % 2 == 0 else "left"
+
+    def __iter__(self):
+        L, T = self._L, self._T
+        for k, kind in enumerate(self.kinds):
+            mirror = 1 if k % 2 == 0 else -1  # the right foot swings first
+            dur = T * (self._f_start if kind != "regular" else 1.0)
+            scale = dur / T
+            t = self.end_s
+            times = (t, t + self._T_dsp * scale, t + self._T_max * scale, t + dur)
+            stance = "left" if mirror > 0 else "right"
+            frame = StepFrame(self.toe_x_m[stance],
+                              self._half_w if stance == "left" else -self._half_w, mirror)
+            travel = 0.5 * L if kind != "regular" else L
+            xs = -self._l_at - (self._zero if kind == "start" else 0.5 * L)
+            yield WalkStep(kind, times, frame, travel, xs, xs + travel)
+            self.toe_x_m[frame.swing] = frame.origin_x_m + xs + travel + self._l_at
+            self.end_s = times[3]
+
+
 def sole_from_ankle(ankle_m: np.ndarray, foot_pitch_rad: np.ndarray,
                     geo: GaitGeometry | None = None) -> np.ndarray:
     """Toe-joint (sole frame) position from the ankle position and the foot pitch:
@@ -124,5 +179,5 @@ def pelvis_from_waist(waist_m: np.ndarray, pelvis_rot: np.ndarray,
     return waist_m - np.einsum("...ij,j->...i", pelvis_rot, geo.waist_in_pelvis_m)
 
 
-__all__ = ["GaitGeometry", "StepFrame", "ankle_from_sole", "default_geometry",
-           "pelvis_from_waist", "pelvis_rotation", "sole_from_ankle"]
+__all__ = ["GaitGeometry", "StepFrame", "WalkStep", "WalkSteps", "ankle_from_sole",
+           "default_geometry", "pelvis_from_waist", "pelvis_rotation", "sole_from_ankle"]

@@ -32,7 +32,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from aaubot.gait.geometry import GaitGeometry, default_geometry
+from aaubot.gait.geometry import GaitGeometry, WalkSteps, default_geometry
 from aaubot.gait.params import GaitParameters
 from aaubot.gait.splines import Knot
 from aaubot.gait.static import DEG, StepWriter, Values, _phase, _upper_body_knots
@@ -130,7 +130,6 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
              "torso_yaw": 0.0, "waist_z": v.torso_height_max_m + zero}
     foot = {"right": np.stack([-l_at + zero, -half_w, l_an + zero]),
             "left": np.stack([-l_at + zero, half_w, l_an + zero])}
-    toe_x = {"right": zero, "left": zero}
     arm0 = v.arm_offset_deg * DEG + zero
     t = 0.0
     # ZMP reference knots: (time, x (C,), y (C,)) piecewise linear
@@ -155,22 +154,12 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
         hold(t)
         w.segments.append(Segment(0.0, t, _phase("DSP", "right")))
         zmp_knots.append((t, centre_dx + zero, zero))
-    kinds = ["start"] + ["regular"] * steps + ["stop"]
-    from aaubot.gait.geometry import StepFrame
-
-    for k, kind in enumerate(kinds):
-        swing = "right" if k % 2 == 0 else "left"
-        stance = "left" if swing == "right" else "right"
-        mirror = 1 if swing == "right" else -1
-        dur = T * (f_start if kind != "regular" else 1.0)
-        s = dur / T
-        t1, t2, t3, t4 = t, t + T_dsp * s, t + T_max * s, t + dur
-        ox = toe_x[stance]
-        oy = half_w if stance == "left" else -half_w
-        frame = StepFrame(ox, oy, mirror)
-        travel = 0.5 * L if kind != "regular" else L
-        xs = -l_at - (zero if kind == "start" else 0.5 * L)
-        xe = xs + travel
+    walk = WalkSteps(steps, t, T, T_dsp, T_max, f_start, L, half_w, l_at, zero)
+    for step in walk:
+        kind, frame, (t1, t2, t3, t4) = step.kind, step.frame, step.times_s
+        swing, stance = frame.swing, frame.stance
+        ox, oy = frame.origin_x_m, frame.origin_y_m
+        travel, xs, xe = step.travel_m, step.x_start_m, step.x_end_m
         sw = swing
         w.add(f"{sw}_ankle_x", t2, frame.x(xs), 0.0)
         w.add(f"{sw}_ankle_x", t3, frame.x(xs + v.max_length_fraction * travel))
@@ -197,10 +186,8 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
         stance_centre = (ox + centre_dx, oy + zero)
         zmp_knots.append((t2, *stance_centre))
         zmp_knots.append((t4, *stance_centre))
-        toe_x[swing] = ox + xe + l_at
         foot[swing] = np.stack([frame.x(xe), frame.y(-2 * half_w), l_an + zero])
-        t = t4
-    last = "right" if (len(kinds) - 1) % 2 == 0 else "left"
+    t, last, toe_x = walk.end_s, walk.last_swing, walk.toe_x_m
     t_end = t + T_dsp * f_start
     hold(t_end)
     mid_x = 0.5 * (toe_x["right"] + toe_x["left"]) + centre_dx

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from aaubot.dynamics.phases import SupportPhase
-from aaubot.gait.geometry import GaitGeometry, StepFrame, default_geometry
+from aaubot.gait.geometry import GaitGeometry, StepFrame, WalkSteps, default_geometry
 from aaubot.gait.params import GaitParameters
 from aaubot.gait.splines import Knot
 from aaubot.gait.task import CHANNELS, Segment, TaskPlan
@@ -161,22 +161,11 @@ def build_static(params: GaitParameters, steps: int = 2, batch: dict | None = No
     if params.hold_time_s > 0:
         w.hold_all(t, state)
         w.segments.append(Segment(0.0, t, _phase("DSP", "right")))
-    # Stance toe positions (world x) of the two feet.
-    toe_x = {"right": 0.0 * L, "left": 0.0 * L}
-    kinds = ["start"] + ["regular"] * steps + ["stop"]
-    for k, kind in enumerate(kinds):
-        swing = "right" if k % 2 == 0 else "left"
-        stance = "left" if swing == "right" else "right"
-        mirror = 1 if swing == "right" else -1
-        dur = T * (f_start if kind != "regular" else 1.0)
-        scale = dur / T
-        t1, t2, t3, t4 = t, t + T_dsp * scale, t + T_max * scale, t + dur
-        ox = toe_x[stance]
-        oy = half_w if stance == "left" else -half_w
-        frame = StepFrame(ox, oy, mirror)
-        travel = 0.5 * L if kind != "regular" else L
-        xs = -l_at - (0.0 if kind == "start" else 0.5 * L)
-        xe = xs + travel
+    walk = WalkSteps(steps, t, T, T_dsp, T_max, f_start, L, half_w, l_at, 0.0 * L)
+    for step in walk:
+        kind, frame, (t1, t2, t3, t4) = step.kind, step.frame, step.times_s
+        swing, stance = frame.swing, frame.stance
+        travel, xs, xe = step.travel_m, step.x_start_m, step.x_end_m
         # --- swing foot (eq. 6.9-6.11), seed frame -> world through `frame`.
         sw = swing
         w.add(f"{sw}_ankle_x", t2, frame.x(xs), 0.0)
@@ -235,7 +224,6 @@ def build_static(params: GaitParameters, steps: int = 2, batch: dict | None = No
         w.segments.append(Segment(t1, t2, _phase("DSP", swing)))
         w.segments.append(Segment(t2, t4, _phase("SSP", stance)))
         # Update the state at t4 (world values).
-        toe_x[swing] = ox + xe + l_at
         state[f"{sw}_ankle_x"] = frame.x(xe)
         state["waist_x"], state["waist_y"] = frame.x(x_t2), frame.y(y_t2)
         state["waist_z"] = v.torso_height_min_m + 0 * L
@@ -243,9 +231,9 @@ def build_static(params: GaitParameters, steps: int = 2, batch: dict | None = No
         state["torso_roll"] = frame.roll(-roll)
         off, amp = v.arm_offset_deg * DEG, (0.0 if kind == "stop" else v.arm_amplitude_deg * DEG)
         state[f"{sw}_arm"], state[f"{stance}_arm"] = off + amp, off - amp
-        t = t4
+    t = walk.end_s
     # Settle (the stop's inverse of the start): waist back to the centre, torso upright.
-    last_swing = "right" if (len(kinds) - 1) % 2 == 0 else "left"
+    last_swing = walk.last_swing
     t_end = t + T_dsp * f_start
     state["waist_y"] = 0.0 * L
     state["torso_roll"] = 0.0

@@ -34,28 +34,27 @@ def _open_capture(path: str):
         raise ConfigError(f"cannot open capture {path!r}: {exc.strerror or exc}") from None
 
 
+def _decode_file(decoder, path: str, out=None) -> int:
+    stream = _open_capture(path)
+    try:
+        return decoder(stream, out or sys.stdout)
+    finally:
+        if stream is not sys.stdin.buffer:
+            stream.close()
+
+
 def decode_fts_file(path: str, out=None) -> int:
     """``decode fts``: a Lorenz capture file ("-" = stdin) to JSON lines on ``out``."""
     from aaubot.platform.serial.decode import decode_fts
 
-    stream = _open_capture(path)
-    try:
-        return decode_fts(stream, out or sys.stdout)
-    finally:
-        if stream is not sys.stdin.buffer:
-            stream.close()
+    return _decode_file(decode_fts, path, out)
 
 
 def decode_imu_file(path: str, out=None) -> int:
     """``decode imu``: an Xsens capture file ("-" = stdin) to JSON lines on ``out``."""
     from aaubot.platform.serial.decode import decode_imu
 
-    stream = _open_capture(path)
-    try:
-        return decode_imu(stream, out or sys.stdout)
-    finally:
-        if stream is not sys.stdin.buffer:
-            stream.close()
+    return _decode_file(decode_imu, path, out)
 
 
 def _decode(args: argparse.Namespace) -> int:

@@ -1,9 +1,24 @@
 #!/usr/bin/env bash
 # Run the whole test suite (bootstraps .venv/ first). Extra arguments go to pytest.
+#
+# Two phases (tests/conftest.py says why): every test not marked `realtime` on
+# $AAUBOT_TEST_WORKERS pytest-xdist workers (default: one per core), whole files to a
+# worker; then the `realtime` tests (wall-clock deadlines across processes) one at a time
+# with nothing else running.  The exit status is the first phase's failure, else the
+# second's; "no test selected" (pytest's 5, e.g. a path with no realtime test) is no failure.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=bootstrap.sh
 source "$root/scripts/bootstrap.sh"
 cd "$root"
 ruff check src tests benchmarks
-python -m pytest "$@"
+start=$(date +%s)
+rc1=0
+python -m pytest -n "${AAUBOT_TEST_WORKERS:-auto}" --dist loadfile -m "not realtime" "$@" || rc1=$?
+rc2=0
+python -m pytest -p no:xdist -m realtime "$@" || rc2=$?
+echo "[test.sh] both phases: $(( $(date +%s) - start )) s (parallel phase rc $rc1, realtime phase rc $rc2)" >&2
+[ "$rc1" = 5 ] && rc1=0
+[ "$rc2" = 5 ] && rc2=0
+[ "$rc1" != 0 ] && exit "$rc1"
+exit "$rc2"

@@ -28,21 +28,26 @@ def test_strategy_a_walks_two_dynamic_steps_without_a_fall():
     assert s["zmp_inside_support_fraction"] > 0.9
 
 
-@pytest.mark.slow
 def test_strategy_a_walks_the_static_gaits_first_step_and_lands():
     """KA7: with the KA4 wrench loop on the front foot only, the root foot took the model's
-    whole error after the first touchdown, unloaded, rolled 17 deg and the robot fell at
-    53.4 s; with the loop on the lighter foot the first step and the landing must hold."""
+    whole error after the first touchdown, unloaded, rolled 17 deg and the robot fell
+    (`static` at 53.4 s; docs/control.md).  `static-fast` shows the same failure a quarter
+    of the simulated time in: with ``dsp_force_loop_foot = "front"`` and
+    ``liftoff_swing_integral = "keep"`` (before KA7) it fell at 10.94 s, after the first
+    touchdown (8.0 s) and the next lift-off (10.0 s), with 1.69 deg RMS / 35.6 deg max
+    (measured 2026-12-16).  With KA7 the first step, its landing and the next lift-off must
+    hold up to the second touchdown (13.0 s)."""
     from aaubot.walk.runner import WalkOptions, run_walk
 
-    r = run_walk(WalkOptions(gait="static", steps=2, strategy="A", seconds=56.0, video=False,
-                             plots=False, mcap=False, progress=False))
+    r = run_walk(WalkOptions(gait="static-fast", steps=2, strategy="A", seconds=13.5,
+                             video=False, plots=False, mcap=False, progress=False))
     s = r.summary
     assert not s["fell"]
     assert s["steps_completed"] == 1
-    # measured 0.077 deg RMS / 0.59 deg max; the run that fell had 0.80 / 22.8 deg
-    assert s["joint_tracking_rms_deg"] < 0.3
-    assert s["joint_tracking_max_deg"] < 2.0
+    # measured 0.272 deg RMS / 2.31 deg max (the faster steps track looser than `static`'s
+    # 0.077 / 0.59: docs/control.md has 0.33 / 2.3 over 4 steps); the run that fell had 1.69 / 35.6
+    assert s["joint_tracking_rms_deg"] < 0.6
+    assert s["joint_tracking_max_deg"] < 5.0
 
 
 def test_root_wrench_moved_to_the_front_frame_sums_to_the_weight():

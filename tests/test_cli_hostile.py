@@ -96,16 +96,29 @@ def test_file_problems_are_one_line(capsys, files):
 
 
 def test_read_only_target(capsys, files):
+    """A folder the user cannot write: one line and exit 2.  As root, permission bits stop
+    nothing, so the target is then a folder in sysfs, where not even root creates files."""
     ro = files["tmp"] / "ro"
     ro.mkdir()
     ro.chmod(0o500)
     try:
         if os.access(ro, os.W_OK):
-            pytest.skip("running as root: permissions do not stop writes")
+            ro = Path("/sys")
+            if not ro.is_dir() or _can_create_in(ro):
+                pytest.skip("no folder here that stops this user's writes")
         assert_one_line_error(*run(["gait", "plan", "-o", str(ro / "p.csv")], capsys))
         assert_one_line_error(*run(["walk", "--out", str(ro / "w")], capsys))
     finally:
-        ro.chmod(0o700)
+        (files["tmp"] / "ro").chmod(0o700)
+
+
+def _can_create_in(folder: Path) -> bool:
+    try:
+        (folder / "aaubot-write-probe").mkdir()
+    except OSError:
+        return False
+    (folder / "aaubot-write-probe").rmdir()
+    return True
 
 
 def test_sim_serve_on_a_busy_port(capsys):

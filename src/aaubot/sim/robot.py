@@ -37,7 +37,10 @@ from aaubot.robotio.interface import (
     SensorSnapshot,
     Wrench,
 )
+from aaubot.sim import mjkernel
 from aaubot.sim.amplifier import (
+    COUNTS_PER_TURN,
+    RAD_S_PER_RPM,
     Amplifier,
     AmplifierConfig,
     ProfileParams,
@@ -50,6 +53,7 @@ from aaubot.sim.amplifier import (
 from aaubot.sim.epos_regulator import I_DEM, ILIM, EposRegulator, robot_substep
 from aaubot.sim.model import ModelIndex, ModelVariant, load_model
 from aaubot.sim.sensors import (
+    POT_MAX_CODE,
     NoiseSource,
     SensorNoise,
     encoder_counts,
@@ -186,6 +190,13 @@ class VirtualRobot(RobotIO):
                       self._qadr, self._vadr, self._motor_gear, self._q_ref, self._motor_ktg,
                       self._motor_joint_i, self._torque_joint.copy(), self._actuator,
                       self._ctrl.copy())
+        if mjkernel.AVAILABLE:  # and the period and sensor kernels (no step, no draw)
+            mjkernel.robot_steps(self.model, self.data, 0, 0, self.regulator.x, self.dt,
+                                 (self._qpos, self._qvel, self._qadr, self._vadr,
+                                  self._motor_gear, self._q_ref, self._motor_ktg,
+                                  self._motor_joint_i, self._torque_joint, self._actuator,
+                                  self._ctrl))
+            self._sensor_kernel(np.zeros(_NOISE_SIZE))
 
     # --- set-up ---------------------------------------------------------------------------
     def _make_amplifiers(self) -> list[Amplifier]:
@@ -245,6 +256,23 @@ class VirtualRobot(RobotIO):
         self._qadr = np.ascontiguousarray(self.index.qpos, dtype=np.int64)
         self._vadr = np.ascontiguousarray(self.index.dof, dtype=np.int64)
         self._motor_joint_i = np.ascontiguousarray(self._motor_joint, dtype=np.int64)
+        # the sensor kernel's arguments (read())
+        sig = self.config.noise
+        a = self.index.sensor_adr
+        f64 = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+        self._sensor_args = (self._qpos, self._qvel, self._qadr, self._vadr, f64(self._gear),
+                             f64(self._gear_or_1), self._q_ref,
+                             np.ascontiguousarray(self._actuated, dtype=np.bool_),
+                             f64(self.lower_rad), f64(self.upper_rad))
+        self._sensor_adr_args = (
+            np.array([a[k][0] for k in ("right_fts_force", "right_fts_torque",
+                                        "left_fts_force", "left_fts_torque")], dtype=np.int64),
+            np.array([a["imu_gyro"][0], a["imu_acc"][0]], dtype=np.int64),
+            np.array([sig.motor_velocity_rad_s, sig.potentiometer_lsb, sig.current_a,
+                      sig.fts_force_n, sig.fts_torque_nm, sig.imu_gyro_rad_s,
+                      sig.imu_accel_m_s2, sig.imu_orientation_rad]),
+            qc_to_rad(1.0), RAD_S_PER_RPM, float(COUNTS_PER_TURN), float(POT_MAX_CODE))
+        self._imu_quat_adr = self._sensor_adr["imu_quat"]
 
     # --- RobotIO --------------------------------------------------------------------------
     def write(self, command: CommandSet) -> None:
@@ -327,9 +355,14 @@ class VirtualRobot(RobotIO):
             # first step after a read the position and velocity stages it computed at
             # this very state (the ctrl enters only at the actuation stage).  Bit for bit
             # the same trajectory as mj_step (tests/sim/test_robot.py).
-            substep, skip, check = robot_substep, mujoco.mj_forwardSkip, _check
             stage = _STAGE_VEL if self._fresh else _STAGE_NONE
-            for _ in range(n):
+            if mjkernel.AVAILABLE:  # the same calls, in one compiled kernel
+                mjkernel.robot_steps(m, d, n, int(stage), x, dt, args)
+                n_py = 0
+            else:
+                n_py = n
+            substep, skip, check = robot_substep, mujoco.mj_forwardSkip, _check
+            for _ in range(n_py):
                 substep(x, dt, *args)
                 check(m, d)
                 skip(m, d, stage, 1)
@@ -399,10 +432,34 @@ class VirtualRobot(RobotIO):
         """Sensor values at the end of the last control period, with seeded noise."""
         self._forward()
         d, nz = self.data, self.noise
-        sig = nz.noise
         # every noise sample of the period in one draw, in the order of the sensors below
         # (the stream is the same as drawing them one sensor after the other)
         z = nz.rng.standard_normal(_NOISE_SIZE)
+        if mjkernel.AVAILABLE:
+            out = self._sensor_kernel(z)
+            n, m = N_JOINTS, N_MOTORS
+            q_enc, v_enc, q_pot = out[:n], out[n:2 * n], out[2 * n:3 * n]
+            i_meas = out[3 * n:3 * n + m]
+            f = out[3 * n + m:]
+            fts_right, fts_left = Wrench(f[0:3], f[3:6]), Wrench(f[6:9], f[9:12])
+            rotvec, gyro, acc = f[12:15], f[15:18], f[18:21]
+            quat = quat_mul(d.sensordata[self._imu_quat_adr], small_rotation_quat(rotvec))
+            imu = ImuSample(quat / np.linalg.norm(quat), gyro, acc)
+        else:
+            q_enc, v_enc, q_pot, i_meas, fts_right, fts_left, imu = self._sensor_numpy(z)
+        fts = {"right": fts_right, "left": fts_left}
+        self.sequence += 1
+        return SensorSnapshot(
+            time_s=float(d.time), sequence=self.sequence, joint_position_rad=q_enc,
+            joint_velocity_rad_s=v_enc, joint_absolute_rad=q_pot, motor_current_a=i_meas,
+            fts_right=fts["right"], fts_left=fts["left"], imu=imu,
+            amplifier_fault=self.regulator.fault,
+            valid={"encoders": True, "potentiometers": True, "currents": True, "fts": True,
+                   "imu": True})
+
+    def _sensor_numpy(self, z: np.ndarray) -> tuple:
+        """The sensor models in numpy (the reference of :func:`mjkernel.sensor_models`)."""
+        d, sig = self.data, self.noise.noise
         q = d.qpos[self._qadr]
         v = d.qvel[self._vadr]
         actuated = self._actuated
@@ -433,15 +490,16 @@ class VirtualRobot(RobotIO):
         imu = ImuSample(quat / np.linalg.norm(quat),
                         sd[a["imu_gyro"]] + sig.imu_gyro_rad_s * z[76:79],
                         sd[a["imu_acc"]] + sig.imu_accel_m_s2 * z[79:82])
-        fts = {"right": fts_right, "left": fts_left}
-        self.sequence += 1
-        return SensorSnapshot(
-            time_s=float(d.time), sequence=self.sequence, joint_position_rad=q_enc,
-            joint_velocity_rad_s=v_enc, joint_absolute_rad=q_pot, motor_current_a=i_meas,
-            fts_right=fts["right"], fts_left=fts["left"], imu=imu,
-            amplifier_fault=self.regulator.fault,
-            valid={"encoders": True, "potentiometers": True, "currents": True, "fts": True,
-                   "imu": True})
+        return q_enc, v_enc, q_pot, i_meas, fts_right, fts_left, imu
+
+    def _sensor_kernel(self, z: np.ndarray) -> np.ndarray:
+        """The sensor models in one compiled call: (3 x 19 encoder, velocity and
+        potentiometer angles, 23 currents, 12 FTS, 3 orientation-noise rotation vector,
+        3 gyro, 3 accelerometer) (:func:`aaubot.sim.mjkernel.sensor_models`)."""
+        out = np.empty(3 * N_JOINTS + N_MOTORS + 21)
+        mjkernel.sensor_models(out, z, *self._sensor_args, self.regulator.x[I_DEM],
+                               self.data.sensordata, *self._sensor_adr_args)
+        return out
 
     def _sensor(self, name: str) -> np.ndarray:
         adr, dim = self.index.sensor_adr[name]

@@ -1,0 +1,56 @@
+"""The compiled period and sensor kernels equal the Python loop and the numpy sensor
+models bit for bit (same MuJoCo calls, same IEEE operations in the same order)."""
+
+import numpy as np
+import pytest
+
+from aaubot.sim import mjkernel
+from aaubot.sim.epos_regulator import I_DEM
+from aaubot.sim.robot import VirtualRobot, position_command, torque_command
+
+pytestmark = pytest.mark.skipif(not mjkernel.AVAILABLE,
+                                reason="numba or libmujoco not loadable: nothing to compare")
+
+
+def _run(monkeypatch, compiled: bool, periods: int = 40):
+    monkeypatch.setattr(mjkernel, "AVAILABLE", compiled)
+    robot = VirtualRobot()
+    q, snaps = [], []
+    for k in range(periods):
+        cmd = position_command(np.radians(np.full(19, 3.0)) * (k > 5)) if k < 25 else \
+            torque_command(np.full(19, 2.0))
+        robot.write(cmd)
+        robot.step()
+        if k % 2 == 0:  # a read in between: the next step's forward skips pos/vel
+            s = robot.read()
+            snaps.append(np.concatenate([
+                s.joint_position_rad, s.joint_velocity_rad_s, s.joint_absolute_rad,
+                s.motor_current_a, s.fts_right.force_n, s.fts_right.moment_nm,
+                s.fts_left.force_n, s.fts_left.moment_nm, s.imu.orientation_wxyz,
+                s.imu.rate_of_turn_rad_s, s.imu.acceleration_m_s2]))
+        q.append(np.concatenate([robot.data.qpos, robot.data.qvel]))
+    return np.array(q), np.array(snaps), robot.regulator.x.copy()
+
+
+def test_compiled_period_and_sensors_equal_python_bit_for_bit(monkeypatch):
+    fast = _run(monkeypatch, True)
+    slow = _run(monkeypatch, False)
+    for a, b in zip(fast, slow, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+    # the run did something: joints moved by degrees, the toes read NaN (no encoder)
+    assert np.ptp(fast[0][:, 7:26], axis=0).max() > np.radians(1.0)
+    assert np.isnan(fast[1][0, :19]).sum() == 2
+
+
+def test_sensor_kernel_rounds_half_to_even_like_numpy():
+    robot = VirtualRobot()
+    z = np.random.default_rng(1).standard_normal(82)
+    ref = robot._sensor_numpy(z)
+    out = robot._sensor_kernel(z)
+    assert np.array_equal(out[:19], ref[0], equal_nan=True)
+    assert np.array_equal(out[57:80], ref[3])
+    # a current on a half mA rounds to even, as np.round does
+    robot.regulator.x[I_DEM] = 0.0025
+    out = robot._sensor_kernel(np.zeros(82))
+    assert np.all(out[57:80] == np.round(0.0025 * 1000.0) / 1000.0)
+

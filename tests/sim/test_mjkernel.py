@@ -54,3 +54,22 @@ def test_sensor_kernel_rounds_half_to_even_like_numpy():
     out = robot._sensor_kernel(np.zeros(82))
     assert np.all(out[57:80] == np.round(0.0025 * 1000.0) / 1000.0)
 
+
+
+def test_floor_contacts_kernel_equals_mj_contact_force_bit_for_bit(monkeypatch):
+    robot = VirtualRobot()
+    robot.write(position_command(np.radians(np.full(19, 2.0))))
+    for _ in range(30):
+        robot.step()
+    fast = robot.contact_forces()
+    monkeypatch.setattr(mjkernel, "AVAILABLE", False)
+    robot._fresh = False  # recompute the same state's forward: the same contacts
+    slow = robot.contact_forces()
+    for side in ("right", "left"):
+        assert len(fast[side]) == len(slow[side]) > 0
+        for (pa, fa), (pb, fb) in zip(fast[side], slow[side], strict=True):
+            assert np.array_equal(pa, pb) and np.array_equal(fa, fb)
+    # the floor carries the robot: the normal forces add up to its weight within 5 %
+    fz = sum(f[2] for s in ("right", "left") for _, f in fast[s])
+    weight = -robot.model.opt.gravity[2] * robot.model.body_subtreemass[0]
+    assert abs(fz - weight) < 0.05 * weight

@@ -93,6 +93,7 @@ class BodyStateEstimator:
         self._q = pin.neutral(m)
         self._frame = {n: int(m.getFrameId(n)) for n in
                        ("right_sole", "left_sole", "torso", "right_foot", "left_foot")}
+        self._tick_frames = [self._frame[n] for n in ("torso", "right_foot", "left_foot")]
         fts = {s.link: np.array(s.position_m, dtype=float) for s in self.desc.sensors
                if s.name.endswith("_fts")}
         self._fts_local = {side: fts[f"{side}_foot"] for side in SIDES}
@@ -128,8 +129,11 @@ class BodyStateEstimator:
         q = snap.joint_position_rad
         toe_r, toe_l = float(q[Joint.RIGHT_TOE.index]), float(q[Joint.LEFT_TOE.index])
         self._q[self.model.q_index] = np.where(np.isfinite(q), q, 0.0)
-        pin.framesForwardKinematics(self.model.model, self._data, self._q)
-        oMf = self._data.oMf
+        m, data = self.model.model, self._data
+        pin.forwardKinematics(m, data, self._q)
+        for f in self._tick_frames:  # only the frames read below (same product per frame)
+            pin.updateFramePlacement(m, data, f)
+        oMf = data.oMf
         R_pt = oMf[self._frame["torso"]].rotation
         R_wt = quat_to_matrix(snap.imu.orientation_wxyz)
         R_wp = R_wt @ R_pt.T

@@ -65,6 +65,14 @@ try:
             return context.get_dummy_value()
         return types.void(types.intp, types.intp, types.intp, types.intp, types.intp), codegen
 
+    @intrinsic
+    def _fma(typingctx, a, b, c):
+        """``a * b + c`` with one rounding (what the BLAS kernels numpy calls here do for
+        its small matrix-vector products and dot products)."""
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
     def _load():
         path = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
         lib = ctypes.CDLL(path)  # the library the bindings already use (same handle)
@@ -166,4 +174,35 @@ def sensor_models(out, z, qpos, qvel, qadr, vadr, gear, gear_or_1, qref, actuate
         out[b + 6 + i] = sensordata[imu_adr[1] + i] + sig[6] * z[zb + 6 + i]
 
 
-__all__ = ["AVAILABLE", "robot_steps", "sensor_models"]
+@njit(cache=True, nogil=True)
+def floor_contacts(efc_force, efc_address, dim, geom, frame, n, floor, geom_side, side,
+                   force):
+    """The floor contacts of the feet, for an elliptic friction cone: ``side[c]`` 1 (right
+    foot), 2 (left) or 0 (not a foot-floor contact), ``force[c]`` the floor's force on the
+    foot in world axes.  Per contact what ``mj_contactForce`` (a copy of ``efc_force`` for
+    an elliptic cone) and ``frame.T @ f`` (numpy: a BLAS product, one fused multiply-add
+    per term in order) give, negated when the foot is geom1."""
+    for c in range(n):
+        g0, g1 = geom[c, 0], geom[c, 1]
+        s0, s1 = geom_side[g0], geom_side[g1]
+        side[c] = 0
+        if not (g0 == floor or g1 == floor):
+            continue
+        if s0 != 0:
+            side[c] = s0
+        elif s1 != 0:
+            side[c] = s1
+        else:
+            continue
+        a = efc_address[c]
+        f0 = f1 = f2 = 0.0
+        if a >= 0:
+            f0 = efc_force[a]
+            if dim[c] > 1:
+                f1, f2 = efc_force[a + 1], efc_force[a + 2]
+        for i in range(3):
+            w = _fma(frame[c, 6 + i], f2, _fma(frame[c, 3 + i], f1, frame[c, i] * f0))
+            force[c, i] = -w if s0 != 0 else w
+
+
+__all__ = ["AVAILABLE", "floor_contacts", "robot_steps", "sensor_models"]

@@ -184,6 +184,10 @@ class VirtualRobot(RobotIO):
         self._gear_or_1 = np.where(self._actuated, self._gear, 1.0)
         self._sensor_adr = {n: np.arange(adr, adr + dim)
                             for n, (adr, dim) in self.index.sensor_adr.items()}
+        # per geom: 1 a right-foot contact geom, 2 a left-foot one, 0 other (contact_forces)
+        self._geom_side = np.zeros(self.model.ngeom, dtype=np.int8)
+        for k, side in enumerate(("right", "left"), start=1):
+            self._geom_side[list(self.index.foot_geoms[side])] = k
         self.reset(q0_rad)
         # load the compiled 1 ms kernel now (on scratch copies), not in the first step
         robot_substep(self.regulator.x.copy(), self.dt, self._qpos.copy(), self._qvel.copy(),
@@ -514,19 +518,32 @@ class VirtualRobot(RobotIO):
         n = d.ncon
         if n == 0:
             return out
-        f6 = np.zeros(6)
         con = d.contact
         geom = con.geom[:n]
-        on_floor = (geom == idx.floor_geom).any(axis=1)
-        for side, geoms in idx.foot_geoms.items():
-            g1_foot = np.isin(geom[:, 0], geoms)
-            for c in np.flatnonzero(on_floor & (g1_foot | np.isin(geom[:, 1], geoms))):
-                mujoco.mj_contactForce(m, d, int(c), f6)
-                frame = con.frame[c].reshape(3, 3)
+        frames, pos = con.frame[:n], con.pos[:n]  # one fetch each (a property copies)
+        if mjkernel.AVAILABLE and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+            side = np.empty(n, dtype=np.int8)
+            force = np.empty((n, 3))
+            mjkernel.floor_contacts(d.efc_force, con.efc_address[:n], con.dim[:n],
+                                    np.ascontiguousarray(geom), np.ascontiguousarray(frames),
+                                    n, idx.floor_geom, self._geom_side, side, force)
+            pos = np.array(pos)
+            sl = side.tolist()
+            out["right"] = [(pos[c], force[c]) for c in range(n) if sl[c] == 1]
+            out["left"] = [(pos[c], force[c]) for c in range(n) if sl[c] == 2]
+            return out
+        f6 = np.zeros(6)
+        on_floor = (geom[:, 0] == idx.floor_geom) | (geom[:, 1] == idx.floor_geom)
+        side0, side1 = self._geom_side[geom[:, 0]], self._geom_side[geom[:, 1]]
+        for s, side in enumerate(("right", "left"), start=1):
+            g1_foot = side0 == s
+            for c in np.flatnonzero(on_floor & (g1_foot | (side1 == s))).tolist():
+                mujoco.mj_contactForce(m, d, c, f6)
+                frame = frames[c].reshape(3, 3)
                 f_world = frame.T @ f6[:3]  # force of geom1 on geom2, world axes
                 if g1_foot[c]:  # the foot is geom1: it receives the opposite
                     f_world = -f_world
-                out[side].append((con.pos[c].copy(), f_world))
+                out[side].append((pos[c].copy(), f_world))
         return out
 
     @staticmethod

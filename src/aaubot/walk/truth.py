@@ -54,6 +54,13 @@ class TruthObserver:
         self._foot_body = {s: int(idx.link_body[names.index(f"{s}_foot")]) for s in TOE}
         self._torso_body = int(idx.link_body[names.index("torso")])
         self._heel_x = robot.desc.foot.heel_x_m - robot.desc.foot.toe_joint_m[0]
+        # what one sample reads of MjData (the GroundTruth fields it uses, no more)
+        self._toe_anchor = {s: int(robot.model.body_jntadr[idx.joint_body[TOE[s].index]])
+                            for s in TOE}
+        self._toe_q = {s: int(idx.qpos[TOE[s].index]) for s in TOE}
+        self._qadr = np.asarray(idx.qpos)
+        self._base_z = (idx.base_qpos + 2) if idx.base_qpos is not None else None
+        self._pelvis = int(idx.link_body[0])
         self.reset(initial)
 
     def reset(self, initial: SupportPhase = SupportPhase.DSP_L) -> None:
@@ -61,22 +68,29 @@ class TruthObserver:
         self._rear = self.phase.side
 
     def sample(self) -> TruthSample:
+        """The truth now (the same numbers as :meth:`VirtualRobot.ground_truth` gives for
+        the fields used here, read straight from MjData)."""
         r = self.robot
-        contacts = r.contact_forces()
-        gt = r.ground_truth(contacts)
+        contacts = r.contact_forces()  # runs the forward pass if the state is stale
         d = r.data
         sole, toe, fz, flags = {}, {}, {}, {}
+        xanchor, qpos, xmat = d.xanchor, d.qpos, d.xmat
         for side in TOE:
-            p_toe = gt.joint_axis_position_m[TOE[side].index]
-            R = d.xmat[self._foot_body[side]].reshape(3, 3).copy()
-            sole[side] = (p_toe.copy(), R)
-            toe[side] = float(gt.joint_position_rad[TOE[side].index])
-            f = sum((c[1][2] for c in contacts[side]), 0.0)
+            p_toe = xanchor[self._toe_anchor[side]].copy()
+            R = xmat[self._foot_body[side]].reshape(3, 3).copy()
+            sole[side] = (p_toe, R)
+            toe[side] = float(qpos[self._toe_q[side]])
+            cs = contacts[side]
+            f = sum((c[1][2] for c in cs), 0.0)
             fz[side] = float(f)
             loaded = f > self.support_force_n
-            xs = [float(R[:, 0] @ (c[0] - p_toe)) for c in contacts[side] if c[1][2] > 1e-3]
-            on_toe = loaded and len(xs) > 0 and min(xs) > -0.005
-            on_heel = loaded and len(xs) > 0 and max(xs) < self._heel_x + 0.03
+            if loaded:
+                ax = R[:, 0]
+                xs = [float(ax @ (c[0] - p_toe)) for c in cs if c[1][2] > 1e-3]
+                on_toe = len(xs) > 0 and min(xs) > -0.005
+                on_heel = len(xs) > 0 and max(xs) < self._heel_x + 0.03
+            else:
+                on_toe = on_heel = False
             flags[side] = (loaded, on_toe, on_heel)
         xr, xl = sole["right"][0][0], sole["left"][0][0]
         if self._rear == "left" and xl > xr + 0.02:
@@ -92,11 +106,14 @@ class TruthObserver:
         elif lr or ll:
             side = "right" if lr else "left"
             self.phase = SupportPhase[f"SSP_{side[0].upper()}{'_T' if flags[side][1] else ''}"]
-        Rt = d.xmat[self._torso_body].reshape(3, 3)
+        Rt = xmat[self._torso_body].reshape(3, 3)
         tilt = float(np.arccos(np.clip(Rt[2, 2], -1.0, 1.0)))
-        return TruthSample(gt.time_s, None if gt.zmp_m is None else gt.zmp_m[:2].copy(),
-                           gt.com_m.copy(), float(gt.base_position_m[2]), tilt, self.phase,
-                           sole, toe, fz, gt.joint_position_rad.copy())
+        zmp = r._cop(contacts["right"] + contacts["left"])
+        base_z = float(qpos[self._base_z]) if self._base_z is not None \
+            else float(d.xpos[self._pelvis][2])
+        return TruthSample(float(d.time), None if zmp is None else zmp[:2].copy(),
+                           d.subtree_com[self._pelvis].copy(), base_z, tilt, self.phase,
+                           sole, toe, fz, qpos[self._qadr])
 
 
 def margin_in_phase(sample: TruthSample, phase: SupportPhase, desc=None,

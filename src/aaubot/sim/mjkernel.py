@@ -205,4 +205,36 @@ def floor_contacts(efc_force, efc_address, dim, geom, frame, n, floor, geom_side
             force[c, i] = -w if s0 != 0 else w
 
 
-__all__ = ["AVAILABLE", "floor_contacts", "robot_steps", "sensor_models"]
+@njit(cache=True, nogil=True)
+def feet_truth(side, pos, force, p_toe, axis, min_fz, out):
+    """Per foot ``s`` (1 right, 2 left; rows 0, 1 of ``p_toe``, ``axis`` and ``out``): the
+    floor's normal force (sum of ``force[:, 2]`` in contact order), the number of
+    contacts pushing more than ``min_fz`` and the least and greatest ``axis . (pos -
+    p_toe)`` over them (``out[s - 1]`` = fz, count, min, max); ``out[2]``: the sum of all
+    normal forces, right foot's contacts first, and ``out[3, :3]`` the sum of ``pos *
+    fz`` (the ZMP's numerator).  The same sums in the same order as
+    :class:`aaubot.walk.truth.TruthObserver` and ``VirtualRobot._cop`` wrote in numpy (a
+    strided BLAS dot: one fused multiply-add per term)."""
+    out[:] = 0.0
+    out[0, 2] = out[1, 2] = np.inf
+    out[0, 3] = out[1, 3] = -np.inf
+    for s in (1, 2):
+        r = s - 1
+        for c in range(side.shape[0]):
+            if side[c] != s:
+                continue
+            fz = force[c, 2]
+            out[r, 0] += fz
+            out[2, 0] += fz
+            for i in range(3):
+                out[3, i] += pos[c, i] * fz
+            if fz > min_fz:
+                x = axis[r, 0] * (pos[c, 0] - p_toe[r, 0])
+                x = _fma(axis[r, 1], pos[c, 1] - p_toe[r, 1], x)
+                x = _fma(axis[r, 2], pos[c, 2] - p_toe[r, 2], x)
+                out[r, 1] += 1.0
+                out[r, 2] = min(out[r, 2], x)
+                out[r, 3] = max(out[r, 3], x)
+
+
+__all__ = ["AVAILABLE", "feet_truth", "floor_contacts", "robot_steps", "sensor_models"]

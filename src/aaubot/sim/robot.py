@@ -521,13 +521,9 @@ class VirtualRobot(RobotIO):
         con = d.contact
         geom = con.geom[:n]
         frames, pos = con.frame[:n], con.pos[:n]  # one fetch each (a property copies)
-        if mjkernel.AVAILABLE and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
-            side = np.empty(n, dtype=np.int8)
-            force = np.empty((n, 3))
-            mjkernel.floor_contacts(d.efc_force, con.efc_address[:n], con.dim[:n],
-                                    np.ascontiguousarray(geom), np.ascontiguousarray(frames),
-                                    n, idx.floor_geom, self._geom_side, side, force)
-            pos = np.array(pos)
+        arrays = self.floor_contact_arrays()
+        if arrays is not None:
+            side, pos, force = arrays
             sl = side.tolist()
             out["right"] = [(pos[c], force[c]) for c in range(n) if sl[c] == 1]
             out["left"] = [(pos[c], force[c]) for c in range(n) if sl[c] == 2]
@@ -545,6 +541,26 @@ class VirtualRobot(RobotIO):
                     f_world = -f_world
                 out[side].append((pos[c].copy(), f_world))
         return out
+
+    def floor_contact_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The contacts of :meth:`contact_forces` as arrays over all ``ncon`` contacts:
+        side (1 right foot, 2 left, 0 not a foot-floor contact), point (ncon, 3) and force
+        on the foot (ncon, 3), world frame; None where the compiled kernel does not apply
+        (no numba, or a pyramidal friction cone)."""
+        m, d = self.model, self.data
+        if not (mjkernel.AVAILABLE and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC):
+            return None
+        self._forward()
+        n = d.ncon
+        con = d.contact
+        side = np.empty(n, dtype=np.int8)
+        force = np.empty((n, 3))
+        if n:
+            mjkernel.floor_contacts(d.efc_force, con.efc_address[:n], con.dim[:n],
+                                    np.ascontiguousarray(con.geom[:n]),
+                                    np.ascontiguousarray(con.frame[:n]), n,
+                                    self.index.floor_geom, self._geom_side, side, force)
+        return side, np.array(con.pos[:n]), force
 
     @staticmethod
     def _cop(contacts: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:

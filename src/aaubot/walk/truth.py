@@ -24,6 +24,7 @@ import numpy as np
 from aaubot.dynamics.phases import SupportPhase
 from aaubot.kinematics.support import stability_margin, support_polygon
 from aaubot.robot.joints import Joint
+from aaubot.sim import mjkernel
 
 TOE = {"right": Joint.RIGHT_TOE, "left": Joint.LEFT_TOE}
 
@@ -61,6 +62,7 @@ class TruthObserver:
         self._qadr = np.asarray(idx.qpos)
         self._base_z = (idx.base_qpos + 2) if idx.base_qpos is not None else None
         self._pelvis = int(idx.link_body[0])
+        self._feet_out = np.zeros((4, 4))
         self.reset(initial)
 
     def reset(self, initial: SupportPhase = SupportPhase.DSP_L) -> None:
@@ -71,10 +73,39 @@ class TruthObserver:
         """The truth now (the same numbers as :meth:`VirtualRobot.ground_truth` gives for
         the fields used here, read straight from MjData)."""
         r = self.robot
-        contacts = r.contact_forces()  # runs the forward pass if the state is stale
+        arrays = r.floor_contact_arrays()  # runs the forward pass if the state is stale
+        if arrays is None:
+            return self._sample_lists(r.contact_forces())
         d = r.data
         sole, toe, fz, flags = {}, {}, {}, {}
         xanchor, qpos, xmat = d.xanchor, d.qpos, d.xmat
+        p_toe = np.empty((2, 3))
+        axis = np.empty((2, 3))
+        for k, side in enumerate(TOE):
+            p_toe[k] = xanchor[self._toe_anchor[side]]
+            R = xmat[self._foot_body[side]].reshape(3, 3).copy()
+            axis[k] = R[:, 0]
+            sole[side] = (p_toe[k].copy(), R)
+            toe[side] = float(qpos[self._toe_q[side]])
+        out = self._feet_out
+        mjkernel.feet_truth(arrays[0], arrays[1], arrays[2], p_toe, axis, 1e-3, out)
+        for k, side in enumerate(TOE):
+            f, count, lo, hi = out[k]
+            fz[side] = float(f)
+            loaded = f > self.support_force_n
+            flags[side] = (loaded, loaded and count > 0 and lo > -0.005,
+                           loaded and count > 0 and hi < self._heel_x + 0.03)
+        fz_all = out[2, 0]
+        zmp = None if fz_all <= 1e-9 else out[3, :3] / fz_all  # VirtualRobot._cop
+        return self._finish(d, sole, toe, fz, flags, zmp)
+
+    def _sample_lists(self, contacts: dict) -> TruthSample:
+        """:meth:`sample` from :meth:`VirtualRobot.contact_forces` (no compiled kernel)."""
+        r = self.robot
+        d = r.data
+        sole, toe, fz, flags = {}, {}, {}, {}
+        xanchor, qpos = d.xanchor, d.qpos
+        xmat = d.xmat
         for side in TOE:
             p_toe = xanchor[self._toe_anchor[side]].copy()
             R = xmat[self._foot_body[side]].reshape(3, 3).copy()
@@ -92,6 +123,12 @@ class TruthObserver:
             else:
                 on_toe = on_heel = False
             flags[side] = (loaded, on_toe, on_heel)
+        zmp = r._cop(contacts["right"] + contacts["left"])
+        return self._finish(d, sole, toe, fz, flags, zmp)
+
+    def _finish(self, d, sole, toe, fz, flags, zmp) -> TruthSample:
+        """The phase (with the rear-foot hysteresis), tilt and the sample."""
+        qpos, xmat = d.qpos, d.xmat
         xr, xl = sole["right"][0][0], sole["left"][0][0]
         if self._rear == "left" and xl > xr + 0.02:
             self._rear = "right"
@@ -108,7 +145,6 @@ class TruthObserver:
             self.phase = SupportPhase[f"SSP_{side[0].upper()}{'_T' if flags[side][1] else ''}"]
         Rt = xmat[self._torso_body].reshape(3, 3)
         tilt = float(np.arccos(np.clip(Rt[2, 2], -1.0, 1.0)))
-        zmp = r._cop(contacts["right"] + contacts["left"])
         base_z = float(qpos[self._base_z]) if self._base_z is not None \
             else float(d.xpos[self._pelvis][2])
         return TruthSample(float(d.time), None if zmp is None else zmp[:2].copy(),

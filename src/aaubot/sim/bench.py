@@ -12,6 +12,12 @@ the CPU-time rates do not.  The wall-clock figures are in ``details``.
 * ``virtual_robot_fraction``: :class:`~aaubot.sim.robot.VirtualRobot` holding the pose
   in profile-position mode - every 1 ms the 23 emulated EPOS regulators and ``mj_step``,
   every 4 ms one sensor read with noise - in 1 ms steps per second, over raw.
+* ``details.virtual_robot_fraction_of_replay``: the same virtual-robot rate over bare
+  ``mj_step`` replaying that run's own joint torques plus one ``mj_forward`` per period
+  (:func:`replay_steps_per_s`): what the emulation and the sensor models cost on top of
+  the physics of the same motion.  Frozen holding torques (``raw_steps_per_s``) let the
+  constraint solver converge in fewer iterations than the amplifiers' torques, which
+  change every 1 ms; the replay has the same physics work as the virtual robot.
 * ``closed_loop_fraction``: ``aaubot walk``'s loop (strategy B, the static-fast gait, the
   virtual robot, the truth recording; no plots, MCAP or video), simulated 1 ms steps per
   wall second of the loop, over raw.
@@ -76,6 +82,52 @@ def virtual_robot_steps_per_s(seconds: float = 1.0) -> tuple[float, float]:
     return n / (time.process_time() - c0), n / (time.perf_counter() - t0)
 
 
+def replay_steps_per_s(seconds: float = 1.0) -> tuple[float, float] | None:
+    """Bare ``mj_step`` replaying the virtual robot's own motion: the joint torques its
+    amplifiers applied in every 1 ms step of the :func:`virtual_robot_steps_per_s` run,
+    recorded, then fed to ``mj_step`` from the same start state, with the one
+    ``mj_forward`` per period that the sensor reading needs.  The physics of the same
+    trajectory without the emulation and the sensor models: (per CPU second, per wall
+    second); None without the compiled kernels."""
+    import mujoco
+    import numpy as np
+
+    from aaubot.sim import mjkernel
+
+    if not mjkernel.AVAILABLE:
+        return None
+    robot = _walk_robot()
+    m, d = robot.model, robot.data
+    start = mujoco.MjData(m)
+    mujoco.mj_copyData(start, m, d)
+    periods = max(1, int(round(seconds / robot.control_period_s)))
+    n_sub = robot.config.substeps
+    args = (robot._qpos, robot._qvel, robot._qadr, robot._vadr, robot._motor_gear,
+            robot._q_ref, robot._motor_ktg, robot._motor_joint_i, robot._torque_joint,
+            robot._actuator, robot._ctrl)
+    ctrl = np.empty((periods * n_sub, m.nu))
+    for p in range(periods):  # the same calls as VirtualRobot.step, one step at a time
+        for s in range(n_sub):
+            stage = int(mujoco.mjtStage.mjSTAGE_VEL) if robot._fresh else 0
+            mjkernel.robot_steps(m, d, 1, stage, robot.regulator.x, robot.dt, args)
+            robot._fresh = False
+            ctrl[p * n_sub + s] = d.ctrl
+        robot.read()
+    data = mujoco.MjData(m)
+    mujoco.mj_copyData(data, m, start)
+    step, forward = mujoco.mj_step, mujoco.mj_forward
+    t0, c0 = time.perf_counter(), time.process_time()
+    k = 0
+    for _ in range(periods):
+        for _ in range(n_sub):
+            data.ctrl[:] = ctrl[k]
+            k += 1
+            step(m, data)
+        forward(m, data)
+    n = periods * n_sub
+    return n / (time.process_time() - c0), n / (time.perf_counter() - t0)
+
+
 def walk_wall_s(seconds: float, video: bool, gait: str = "static-fast",
                 strategy: str = "B") -> tuple[float, float, dict]:
     """(loop wall s, whole-walk wall s, summary) of a ``seconds`` walk without plots and
@@ -115,6 +167,7 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
 
     raw, raw_wall = raw_steps_per_s(seconds)
     vr, vr_wall = virtual_robot_steps_per_s(seconds)
+    replay = replay_steps_per_s(seconds)
     raw2, raw2_wall = raw_steps_per_s(seconds)  # raw before and after, mean
     raw_mean, raw_wall_mean = 0.5 * (raw + raw2), 0.5 * (raw_wall + raw2_wall)
     loop_wall, whole_no_video, s = walk_wall_s(walk_seconds, video=False)
@@ -135,6 +188,8 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
             "rates": "steps per CPU second of this process (module docstring)",
             "raw_steps_per_s_before_after": [raw, raw2],
             "virtual_robot_steps_per_s": vr,
+            "replay_steps_per_s": None if replay is None else replay[0],
+            "virtual_robot_fraction_of_replay": None if replay is None else vr / replay[0],
             "closed_loop_steps_per_s": steps / loop_cpu,
             "wall_clock": {
                 "raw_steps_per_s_before_after": [raw_wall, raw2_wall],
@@ -161,5 +216,5 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
     }
 
 
-__all__ = ["cli_help_s", "raw_steps_per_s", "run_bench", "virtual_robot_steps_per_s",
-           "walk_wall_s"]
+__all__ = ["cli_help_s", "raw_steps_per_s", "replay_steps_per_s", "run_bench",
+           "virtual_robot_steps_per_s", "walk_wall_s"]

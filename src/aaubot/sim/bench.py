@@ -22,8 +22,10 @@ the CPU-time rates do not.  The wall-clock figures are in ``details``.
   virtual robot, the truth recording; no plots, MCAP or video), simulated 1 ms steps per
   wall second of the loop, over raw.
 * ``video_slowdown_fraction``: the same walk with the MP4 written (to a temporary
-  directory): ``wall_with_video / wall_without - 1``, whole walk including the time to
-  finish the video.
+  directory): ``cpu_with_video / cpu_without - 1``, each the CPU time of the whole walk
+  (plots and MCAP off), the renderer process's included (its start-up too): the
+  slowdown if both had to share one core; on a free second core the renderer runs beside
+  the loop.  The wall-clock ratio is in ``details.wall_clock``.
 * ``strategy_a_tick_p99_ms``: p99 of strategy A's control tick (observers + controller +
   supervisor) in the dynamic gait.
 * ``cli_help_s``: wall time of ``aaubot --help`` in a fresh interpreter (best of 3).
@@ -128,6 +130,14 @@ def replay_steps_per_s(seconds: float = 1.0) -> tuple[float, float] | None:
     return n / (time.process_time() - c0), n / (time.perf_counter() - t0)
 
 
+def _children_cpu_s() -> float:
+    """CPU time of this process's ended child processes (the video renderer)."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def walk_wall_s(seconds: float, video: bool, gait: str = "static-fast",
                 strategy: str = "B") -> tuple[float, float, dict]:
     """(loop wall s, whole-walk wall s, summary) of a ``seconds`` walk without plots and
@@ -139,10 +149,11 @@ def walk_wall_s(seconds: float, video: bool, gait: str = "static-fast",
         opts = WalkOptions(gait=gait, steps=4, strategy=strategy, seconds=seconds,
                            out=Path(tmp) if video else None, video=video, plots=False,
                            mcap=False, progress=False, measure_bare_sim=False)
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
         res = run_walk(opts)
         whole = time.perf_counter() - t0
         res.summary["details"]["whole_cpu_s"] = time.process_time() - c0
+        res.summary["details"]["children_cpu_s"] = _children_cpu_s() - k0  # the renderer
     return float(res.summary["details"]["wall_s"]), whole, res.summary
 
 
@@ -170,6 +181,7 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
     replay = replay_steps_per_s(seconds)
     raw2, raw2_wall = raw_steps_per_s(seconds)  # raw before and after, mean
     raw_mean, raw_wall_mean = 0.5 * (raw + raw2), 0.5 * (raw_wall + raw2_wall)
+    walk_wall_s(0.2, video=False)  # imports and caches once, before either walk is timed
     loop_wall, whole_no_video, s = walk_wall_s(walk_seconds, video=False)
     steps = round(float(s["duration_s"]) / 1e-3)
     loop_cpu = float(s["details"]["loop_cpu_s"])
@@ -177,11 +189,12 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
     _, _, sa = walk_wall_s(strategy_a_seconds, video=False, gait="dynamic", strategy="A")
     mp4 = sv.get("artefacts", {})
     cpu_nv, cpu_v = s["details"]["whole_cpu_s"], sv["details"]["whole_cpu_s"]
+    cpu_render = sv["details"]["children_cpu_s"]
     return {
         "raw_steps_per_s": raw_mean,
         "virtual_robot_fraction": vr / raw_mean,
         "closed_loop_fraction": steps / loop_cpu / raw_mean,
-        "video_slowdown_fraction": cpu_v / cpu_nv - 1.0,
+        "video_slowdown_fraction": (cpu_v + cpu_render) / cpu_nv - 1.0,
         "strategy_a_tick_p99_ms": sa["details"]["control_tick_ms"]["p99"],
         "cli_help_s": cli_help_s(),
         "details": {
@@ -201,6 +214,8 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
                      "whole_wall_s_without_video": whole_no_video,
                      "whole_wall_s_with_video": whole_video,
                      "whole_cpu_s_without_video": cpu_nv, "whole_cpu_s_with_video": cpu_v,
+                     "renderer_cpu_s": cpu_render,
+                     "video_slowdown_fraction_walk_process_only": cpu_v / cpu_nv - 1.0,
                      "video_frames": mp4.get("mp4_frames"),
                      "video_skipped": mp4.get("mp4_skipped")},
             "strategy_a": {"gait": "dynamic", "simulated_s": float(sa["duration_s"]),

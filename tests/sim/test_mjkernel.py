@@ -73,3 +73,27 @@ def test_floor_contacts_kernel_equals_mj_contact_force_bit_for_bit(monkeypatch):
     fz = sum(f[2] for s in ("right", "left") for _, f in fast[s])
     weight = -robot.model.opt.gravity[2] * robot.model.body_subtreemass[0]
     assert abs(fz - weight) < 0.05 * weight
+
+
+def test_write_kernel_sets_the_same_setpoints_and_refuses_the_same(monkeypatch):
+    from aaubot.robotio.interface import CommandSet
+
+    rng = np.random.default_rng(5)
+    valid = np.array([-3, -2, -1, 0, 1, 3])
+    fast, slow = VirtualRobot(), VirtualRobot()
+    for _ in range(20):  # random modes and set-points
+        modes = rng.choice(valid, 23)
+        pos = rng.normal(0, 0.3, 23)
+        cmd = CommandSet(modes, pos, rng.normal(0, 2, 23), rng.normal(0, 1, 23))
+        monkeypatch.setattr(mjkernel, "AVAILABLE", True)
+        fast.write(cmd)
+        monkeypatch.setattr(mjkernel, "AVAILABLE", False)
+        slow.write(cmd)
+        assert np.array_equal(fast.regulator.x, slow.regulator.x, equal_nan=True)
+    # a set-point turned non-finite after CommandSet checked it: both paths refuse it
+    bad = CommandSet(np.full(23, -1), np.zeros(23), np.zeros(23), np.zeros(23))
+    bad.position_rad[4] = np.inf
+    for compiled in (True, False):
+        monkeypatch.setattr(mjkernel, "AVAILABLE", compiled)
+        with pytest.raises(ValueError, match=fast._slots[4].name + ": position target"):
+            fast.write(bad)

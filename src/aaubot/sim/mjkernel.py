@@ -27,7 +27,19 @@ import os
 
 import numpy as np
 
-from aaubot.sim.epos_regulator import COMPILED, robot_substep
+from aaubot.sim.epos_regulator import (
+    COMPILED,
+    CUR_SET,
+    FF_A,
+    FF_V,
+    MODE,
+    NEEDS_INIT,
+    POS_SET,
+    RT,
+    TT,
+    VEL_SET,
+    robot_substep,
+)
 
 AVAILABLE = False
 FUNCTIONS = None
@@ -237,4 +249,54 @@ def feet_truth(side, pos, force, p_toe, axis, min_fz, out):
                 out[r, 3] = max(out[r, 3], x)
 
 
-__all__ = ["AVAILABLE", "feet_truth", "floor_contacts", "robot_steps", "sensor_models"]
+@njit(cache=True, nogil=True)
+def write_setpoints(x, modes, position, velocity, current, gear, joint, qref,
+                    counts_per_turn):
+    """``VirtualRobot.write`` for the EPOS position servo: the modes (a changed one
+    restarts), then the position targets ``rint(G (q - q_ref) 8192 / 2 pi)`` qc of the
+    position modes, the motor speeds ``G v`` of the velocity modes, the currents of the
+    current mode - each group only once all its values are finite, in this order (what
+    ``EposRegulator.set_modes`` / ``set_position_qc`` / ``set_velocity`` / ``set_current``
+    do with masks).  Returns 0, ``1 + k`` for a non-finite position target of motor
+    ``k``, -1 for a velocity, -2 for a current."""
+    n = modes.shape[0]
+    for k in range(n):
+        new = float(modes[k])
+        if new != x[MODE, k]:
+            x[NEEDS_INIT, k] = 1.0
+            x[MODE, k] = new
+    for k in range(n):
+        m = modes[k]
+        if m == -1 or m == 1:  # POSITION, PROFILE_POSITION
+            qc = gear[k] * (position[k] - qref[joint[k]]) * counts_per_turn / TWO_PI
+            if not math.isfinite(qc):
+                return 1 + k
+    for k in range(n):
+        m = modes[k]
+        if m == -1 or m == 1:
+            v = np.rint(gear[k] * (position[k] - qref[joint[k]]) * counts_per_turn / TWO_PI)
+            x[POS_SET, k] = v
+            x[TT, k] = v
+            x[FF_V, k] = 0.0
+            x[FF_A, k] = 0.0
+    for k in range(n):
+        m = modes[k]
+        if (m == -2 or m == 3) and not math.isfinite(gear[k] * velocity[k]):
+            return -1
+    for k in range(n):
+        m = modes[k]
+        if m == -2 or m == 3:  # VELOCITY, PROFILE_VELOCITY
+            w = gear[k] * velocity[k]
+            x[VEL_SET, k] = w
+            x[RT, k] = w
+    for k in range(n):
+        if modes[k] == -3 and not math.isfinite(current[k]):
+            return -2
+    for k in range(n):
+        if modes[k] == -3:  # CURRENT
+            x[CUR_SET, k] = current[k]
+    return 0
+
+
+__all__ = ["AVAILABLE", "feet_truth", "floor_contacts", "robot_steps", "sensor_models",
+           "write_setpoints"]

@@ -289,6 +289,21 @@ class VirtualRobot(RobotIO):
                               f"{int(modes[k])}; valid: {sorted(_VALID_MODES.tolist())}")
         reg = self.regulator
         j, g = self._motor_joint, self._motor_gear
+        if mjkernel.AVAILABLE and self.config.position_servo is PositionServo.EPOS:
+            self._webots_target[:] = np.nan
+            err = mjkernel.write_setpoints(
+                reg.x, modes, np.asarray(command.position_rad, dtype=float),
+                np.asarray(command.velocity_rad_s, dtype=float),
+                np.asarray(command.current_a, dtype=float), g, self._motor_joint_i,
+                self._q_ref, float(COUNTS_PER_TURN))
+            if err > 0:
+                raise ValueError(f"{self._slots[err - 1].name}: position target must be finite")
+            if err == -1:
+                raise ValueError("velocity target must be finite")
+            if err == -2:
+                raise ValueError("current target must be finite")
+            self._command = command
+            return
         position = (modes == POSITION_MODES[0]) | (modes == POSITION_MODES[1])
         self._webots_target[:] = np.nan
         if self.config.position_servo is PositionServo.WEBOTS and position.any():

@@ -15,6 +15,12 @@ trajectory is bit for bit the same (``tests/sim/test_mjkernel.py``).
 potentiometers, EPOS velocity and current, FTS and IMU noise) in one kernel, with the same
 IEEE operations in the same order as the numpy expressions it replaces.
 
+Not covered: the bindings wrap each call in their error interception (``setjmp``; a
+``mju_error`` becomes ``mujoco.FatalError``); these direct calls are not wrapped, so a
+MuJoCo *error* inside a period (a fatal condition such as an exhausted arena - MuJoCo
+reports the recoverable ones as warnings, which the robot checks after the period) is
+undefined behaviour here, not an exception.
+
 :data:`AVAILABLE` is False when numba or the library cannot be loaded; the virtual robot
 then runs the Python loop (same numbers, slower).
 """

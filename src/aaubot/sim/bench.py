@@ -12,12 +12,20 @@ the CPU-time rates do not.  The wall-clock figures are in ``details``.
 * ``virtual_robot_fraction``: :class:`~aaubot.sim.robot.VirtualRobot` holding the pose
   in profile-position mode - every 1 ms the 23 emulated EPOS regulators and ``mj_step``,
   every 4 ms one sensor read with noise - in 1 ms steps per second, over raw.
+* ``details.virtual_robot_fraction_of_replay``: the same virtual-robot rate over bare
+  ``mj_step`` replaying that run's own joint torques plus one ``mj_forward`` per period
+  (:func:`replay_steps_per_s`): what the emulation and the sensor models cost on top of
+  the physics of the same motion.  Frozen holding torques (``raw_steps_per_s``) let the
+  constraint solver converge in fewer iterations than the amplifiers' torques, which
+  change every 1 ms; the replay has the same physics work as the virtual robot.
 * ``closed_loop_fraction``: ``aaubot walk``'s loop (strategy B, the static-fast gait, the
   virtual robot, the truth recording; no plots, MCAP or video), simulated 1 ms steps per
   wall second of the loop, over raw.
 * ``video_slowdown_fraction``: the same walk with the MP4 written (to a temporary
-  directory): ``wall_with_video / wall_without - 1``, whole walk including the time to
-  finish the video.
+  directory): ``cpu_with_video / cpu_without - 1``, each the CPU time of the whole walk
+  (plots and MCAP off), the renderer process's included (its start-up too): the
+  slowdown if both had to share one core; on a free second core the renderer runs beside
+  the loop.  The wall-clock ratio is in ``details.wall_clock``.
 * ``strategy_a_tick_p99_ms``: p99 of strategy A's control tick (observers + controller +
   supervisor) in the dynamic gait.
 * ``cli_help_s``: wall time of ``aaubot --help`` in a fresh interpreter (best of 3).
@@ -76,6 +84,60 @@ def virtual_robot_steps_per_s(seconds: float = 1.0) -> tuple[float, float]:
     return n / (time.process_time() - c0), n / (time.perf_counter() - t0)
 
 
+def replay_steps_per_s(seconds: float = 1.0) -> tuple[float, float] | None:
+    """Bare ``mj_step`` replaying the virtual robot's own motion: the joint torques its
+    amplifiers applied in every 1 ms step of the :func:`virtual_robot_steps_per_s` run,
+    recorded, then fed to ``mj_step`` from the same start state, with the one
+    ``mj_forward`` per period that the sensor reading needs.  The physics of the same
+    trajectory without the emulation and the sensor models: (per CPU second, per wall
+    second); None without the compiled kernels."""
+    import mujoco
+    import numpy as np
+
+    from aaubot.sim import mjkernel
+
+    if not mjkernel.AVAILABLE:
+        return None
+    robot = _walk_robot()
+    m, d = robot.model, robot.data
+    start = mujoco.MjData(m)
+    mujoco.mj_copyData(start, m, d)
+    periods = max(1, int(round(seconds / robot.control_period_s)))
+    n_sub = robot.config.substeps
+    args = (robot._qpos, robot._qvel, robot._qadr, robot._vadr, robot._motor_gear,
+            robot._q_ref, robot._motor_ktg, robot._motor_joint_i, robot._torque_joint,
+            robot._actuator, robot._ctrl)
+    ctrl = np.empty((periods * n_sub, m.nu))
+    for p in range(periods):  # the same calls as VirtualRobot.step, one step at a time
+        for s in range(n_sub):
+            stage = int(mujoco.mjtStage.mjSTAGE_VEL) if robot._fresh else 0
+            mjkernel.robot_steps(m, d, 1, stage, robot.regulator.x, robot.dt, args)
+            robot._fresh = False
+            ctrl[p * n_sub + s] = d.ctrl
+        robot.read()
+    data = mujoco.MjData(m)
+    mujoco.mj_copyData(data, m, start)
+    step, forward = mujoco.mj_step, mujoco.mj_forward
+    t0, c0 = time.perf_counter(), time.process_time()
+    k = 0
+    for _ in range(periods):
+        for _ in range(n_sub):
+            data.ctrl[:] = ctrl[k]
+            k += 1
+            step(m, data)
+        forward(m, data)
+    n = periods * n_sub
+    return n / (time.process_time() - c0), n / (time.perf_counter() - t0)
+
+
+def _children_cpu_s() -> float:
+    """CPU time of this process's ended child processes (the video renderer)."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def walk_wall_s(seconds: float, video: bool, gait: str = "static-fast",
                 strategy: str = "B") -> tuple[float, float, dict]:
     """(loop wall s, whole-walk wall s, summary) of a ``seconds`` walk without plots and
@@ -87,10 +149,11 @@ def walk_wall_s(seconds: float, video: bool, gait: str = "static-fast",
         opts = WalkOptions(gait=gait, steps=4, strategy=strategy, seconds=seconds,
                            out=Path(tmp) if video else None, video=video, plots=False,
                            mcap=False, progress=False, measure_bare_sim=False)
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
         res = run_walk(opts)
         whole = time.perf_counter() - t0
         res.summary["details"]["whole_cpu_s"] = time.process_time() - c0
+        res.summary["details"]["children_cpu_s"] = _children_cpu_s() - k0  # the renderer
     return float(res.summary["details"]["wall_s"]), whole, res.summary
 
 
@@ -115,8 +178,10 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
 
     raw, raw_wall = raw_steps_per_s(seconds)
     vr, vr_wall = virtual_robot_steps_per_s(seconds)
+    replay = replay_steps_per_s(seconds)
     raw2, raw2_wall = raw_steps_per_s(seconds)  # raw before and after, mean
     raw_mean, raw_wall_mean = 0.5 * (raw + raw2), 0.5 * (raw_wall + raw2_wall)
+    walk_wall_s(0.2, video=False)  # imports and caches once, before either walk is timed
     loop_wall, whole_no_video, s = walk_wall_s(walk_seconds, video=False)
     steps = round(float(s["duration_s"]) / 1e-3)
     loop_cpu = float(s["details"]["loop_cpu_s"])
@@ -124,17 +189,20 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
     _, _, sa = walk_wall_s(strategy_a_seconds, video=False, gait="dynamic", strategy="A")
     mp4 = sv.get("artefacts", {})
     cpu_nv, cpu_v = s["details"]["whole_cpu_s"], sv["details"]["whole_cpu_s"]
+    cpu_render = sv["details"]["children_cpu_s"]
     return {
         "raw_steps_per_s": raw_mean,
         "virtual_robot_fraction": vr / raw_mean,
         "closed_loop_fraction": steps / loop_cpu / raw_mean,
-        "video_slowdown_fraction": cpu_v / cpu_nv - 1.0,
+        "video_slowdown_fraction": (cpu_v + cpu_render) / cpu_nv - 1.0,
         "strategy_a_tick_p99_ms": sa["details"]["control_tick_ms"]["p99"],
         "cli_help_s": cli_help_s(),
         "details": {
             "rates": "steps per CPU second of this process (module docstring)",
             "raw_steps_per_s_before_after": [raw, raw2],
             "virtual_robot_steps_per_s": vr,
+            "replay_steps_per_s": None if replay is None else replay[0],
+            "virtual_robot_fraction_of_replay": None if replay is None else vr / replay[0],
             "closed_loop_steps_per_s": steps / loop_cpu,
             "wall_clock": {
                 "raw_steps_per_s_before_after": [raw_wall, raw2_wall],
@@ -146,6 +214,8 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
                      "whole_wall_s_without_video": whole_no_video,
                      "whole_wall_s_with_video": whole_video,
                      "whole_cpu_s_without_video": cpu_nv, "whole_cpu_s_with_video": cpu_v,
+                     "renderer_cpu_s": cpu_render,
+                     "video_slowdown_fraction_walk_process_only": cpu_v / cpu_nv - 1.0,
                      "video_frames": mp4.get("mp4_frames"),
                      "video_skipped": mp4.get("mp4_skipped")},
             "strategy_a": {"gait": "dynamic", "simulated_s": float(sa["duration_s"]),
@@ -161,5 +231,5 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
     }
 
 
-__all__ = ["cli_help_s", "raw_steps_per_s", "run_bench", "virtual_robot_steps_per_s",
-           "walk_wall_s"]
+__all__ = ["cli_help_s", "raw_steps_per_s", "replay_steps_per_s", "run_bench",
+           "virtual_robot_steps_per_s", "walk_wall_s"]

@@ -241,6 +241,12 @@ class SimpleMotorBackend:
         x[_R.VEL_SET, 0] = x[_R.RT, 0] = demand.velocity_rpm * 2 * math.pi / 60.0
         x[_R.CUR_SET, 0] = demand.current_ma / 1000.0
 
+    @property
+    def settled(self) -> bool:
+        """True when the next :meth:`step` under the last demand (the same object) returns
+        the last sample and changes nothing: the emulator may skip such ticks."""
+        return self._settled
+
     def step(self, demand: AmplifierDemand) -> MotorSample:
         from aaubot.sim.epos_regulator import _cycle
 
@@ -289,6 +295,24 @@ class SimpleMotorBackend:
 # ---- the emulated amplifier ------------------------------------------------------------
 
 _FMT = {1: "B", 2: "b", 3: "h", 4: "i", 5: "B", 6: "H", 7: "I"}  # CANopen type -> struct
+_HOT_RX_OBJECTS = frozenset(int(o) for o in (
+    Obj.CONTROLWORD, Obj.MODES_OF_OPERATION, Obj.POSITION_MODE_SETTING,
+    Obj.VELOCITY_MODE_SETTING, Obj.CURRENT_MODE_SETTING, Obj.TARGET_POSITION,
+    Obj.TARGET_VELOCITY, Obj.HOMING_METHOD, Obj.HOMING_CURRENT_THRESHOLD, Obj.HOME_POSITION))
+"""Objects the cyclic RxPDOs carry (set-points, control word, mode byte, fillers): written
+by the RxPDO fast path straight into the node's data store and :meth:`EposEmulator._on_write`
+(what ``LocalNode.set_data`` would do for them), skipped when the bytes are unchanged and
+the write has no effect then (every one but the control word, whose edges matter)."""
+_LIVE_SETTING = {int(Obj.MODES_OF_OPERATION): "mode",
+                 int(Obj.POSITION_MODE_SETTING): "_position_setting_qc",
+                 int(Obj.VELOCITY_MODE_SETTING): "_velocity_setting_rpm",
+                 int(Obj.CURRENT_MODE_SETTING): "_current_setting_ma",
+                 int(Obj.TARGET_POSITION): "_target_position_qc",
+                 int(Obj.TARGET_VELOCITY): "_target_velocity_rpm"}
+"""Hot objects whose write only sets this attribute (an equal value: no effect)."""
+_CONTROLWORD = int(Obj.CONTROLWORD)
+_NOT_AT_REST_MODES = frozenset({AmplifierMode.PROFILE_POSITION,
+                                AmplifierMode.PROFILE_VELOCITY})
 
 
 @dataclass
@@ -300,6 +324,7 @@ class _PdoRuntime:
     length: int
     getters: list[Callable[[], int]] = field(default_factory=list)
     variables: list = field(default_factory=list)
+    slots: list[tuple] = field(default_factory=list)  # RxPDO: (index, sub, var, lo, hi, hot)
 
 
 @dataclass
@@ -372,6 +397,7 @@ class EposEmulator:
         self._demand: AmplifierDemand | None = None
         self._quick_stop_rpm = 0.0
         self._quick_stop_settle = 0
+        self._rest: tuple | None = None  # at a fixed point of the tick: its inputs
         self._configure_consumers()
 
     def attach(self, network: canopen.Network,
@@ -478,6 +504,8 @@ class EposEmulator:
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
         value = od.decode_raw(data)
         self._cache.pop((index, subindex), None)
+        if index not in _HOT_RX_OBJECTS:
+            self._rest = None  # a parameter the rest key does not cover
         if 0x1400 <= index <= 0x1403 or 0x1600 <= index <= 0x1603 or \
                 0x1800 <= index <= 0x1803 or 0x1A00 <= index <= 0x1A03:
             if self.nmt_state == "OPERATIONAL":
@@ -655,6 +683,7 @@ class EposEmulator:
         n = self._stored(mapping, 0)
         entries = []
         variables = []
+        slots = []
         fmt = "<"
         for sub in range(1, n + 1):
             word = self._stored(mapping, sub)
@@ -662,11 +691,14 @@ class EposEmulator:
             od = self.node.object_dictionary[index]
             var = od if isinstance(od, canopen.objectdictionary.ODVariable) else od[subindex]
             entries.append((index, subindex, bits))
+            lo = struct.calcsize(fmt)
             fmt += _FMT[var.data_type]
             variables.append(var)
+            slots.append((index, subindex, var, lo, struct.calcsize(fmt),
+                          index in _HOT_RX_OBJECTS, _LIVE_SETTING.get(index)))
         return _PdoRuntime(cob & 0x7FF, self._stored(comm, 2), entries, fmt,
                            struct.calcsize(fmt), [self._getter(i, s) for i, s, _ in entries],
-                           variables)
+                           variables, slots)
 
     def _build_pdos(self) -> None:
         self._drop_rx_pdos()
@@ -703,10 +735,24 @@ class EposEmulator:
             self.fault(EmcyCode.CAN_PDO_LENGTH)
             return
         values = struct.unpack_from(pdo.struct_fmt, data)
-        for (index, subindex, _), var, value in zip(pdo.entries, pdo.variables, values,
-                                                    strict=True):
+        store = self.node.data_store
+        for (index, subindex, var, lo, hi, hot, live), value in zip(pdo.slots, values,
+                                                                    strict=True):
             try:
-                self.node.set_data(index, subindex, var.encode_raw(value))
+                if not hot:
+                    self.node.set_data(index, subindex, var.encode_raw(value))
+                    continue
+                # Fast path (what set_data does for these objects, without its lookups):
+                # the callback, then the bytes into the data store that SDO reads see.
+                raw = bytes(data[lo:hi])
+                d = store.get(index)
+                if d is None:
+                    d = store[index] = {}
+                if d.get(subindex) == raw and index != _CONTROLWORD and \
+                        (live is None or getattr(self, live) == value):
+                    continue  # unchanged: the write would change nothing
+                self._on_write(index, subindex, var, raw)
+                d[subindex] = raw
             except SdoAbortedError:
                 self.fault(EmcyCode.GENERIC)
                 return
@@ -739,12 +785,22 @@ class EposEmulator:
         due = int((t_s - self._t0) / EPOS_SAMPLE_PERIOD_S) - self._ticks
         if due <= 0:
             return
+        self._ticks += due
+        if self._rest is not None and self._rest == self._rest_key():
+            return  # at a fixed point: every due tick would repeat the last one exactly
         if not self.enabled and self._sample.velocity_rpm == 0 and due > 2:
-            self._ticks += due - 2  # a disabled motor at rest: skip to the last two ticks
-            due = 2
+            due = 2  # a disabled motor at rest: skip to the last two ticks
         for _ in range(due):
             self._tick()
-        self._ticks += due
+            if self._rest is not None:
+                return  # the remaining ticks repeat this one
+
+    def _rest_key(self) -> tuple:
+        """The inputs of a tick besides the stored parameters (whose writes end a rest)."""
+        return (self.state, self.mode, self._controlword, self._position_setting_qc,
+                self._velocity_setting_rpm, self._current_setting_ma,
+                self._target_position_qc, self._target_velocity_rpm, self.gains,
+                self.velocity_gains, self._setpoint_ack, self._fault_code)
 
     def _tick(self) -> None:
         mode = self.mode
@@ -780,13 +836,15 @@ class EposEmulator:
         limit = self._stored(int(Obj.MOTOR_DATA), 2) or 10_000
         key = (enabled, mode, self._demand_qc, velocity, self._current_setting_ma, rate_rpm,
                self.gains, limit, self.velocity_gains)
-        if key != self._demand_key:  # an unchanged demand is passed as the same object
+        unchanged = key == self._demand_key
+        if not unchanged:  # an unchanged demand is passed as the same object
             self._demand_key = key
             self._demand = AmplifierDemand(
                 enabled=enabled, mode=mode, position_qc=self._demand_qc,
                 velocity_rpm=velocity, current_ma=float(self._current_setting_ma),
                 velocity_feedforward_rpm=rate_rpm, gains=self.gains, current_limit_ma=limit,
                 velocity_gains=self.velocity_gains)
+        previous = self._sample
         self._sample = self.backend.step(self._demand)
         if enabled and mode in POSITION_MODES:
             self._following_error_qc = self._demand_qc - self._sample.position_qc
@@ -794,6 +852,13 @@ class EposEmulator:
                 self.fault(EmcyCode.FOLLOWING_ERROR)
         elif not enabled:
             self._demand_qc = float(self._sample.position_qc)
+        # A fixed point: the same demand as the tick before, the same sample, and a
+        # backend that will return it again; the next tick is then this one repeated
+        # (the profile modes and the quick stop carry state of their own: never).
+        self._rest = self._rest_key() if unchanged and self._sample is previous and \
+            self.state != DriveState.QUICK_STOP_ACTIVE and \
+            self.mode not in _NOT_AT_REST_MODES and \
+            getattr(self.backend, "settled", False) else None
 
     def _profile_step(self, target_qc: float) -> None:
         """Trapezoidal profile generator (firmware 9.2.1), one 1 ms step towards target."""
@@ -860,21 +925,28 @@ class EmulatedBusNodes:
             bus.add_listener(on_frame)
         else:
             self._notifier = can.Notifier(bus, self.network.listeners, 0.1)
-        for e in emulators:
-            e.attach(self.network, replacing)
+        mailbox = getattr(bus, "mailbox_sender", None)
+        for e in emulators:  # simulated bus: each node's TxPDOs straight into its mailbox
+            e.attach(self.network, mailbox(node_transmitter_name(e.node_id))
+                     if callable(mailbox) else replacing)
+        # The consumers' timers in real time look at the bus up to where the emulation has
+        # processed it (a lagging emulation has not yet delivered a heartbeat that is on
+        # the wire; a silent master lets that time run on with the wall clock).
+        self._processed = sim.scheduler.processed_time if sim is not None else None
         if sim is None or sim.scheduler.realtime:  # a timer thread, under the bus's lock
             self._lock = sim.scheduler.lock if sim is not None else threading.RLock()
             threading.Thread(target=self._check_loop, daemon=True,
                              name="epos-heartbeat").start()
 
-    def check_heartbeats(self) -> None:
+    def check_heartbeats(self, now: float | None = None) -> None:
         for e in self.emulators.values():
-            e.check_heartbeat()
+            e.check_heartbeat(now)
 
     def _check_loop(self) -> None:
         while not self._closed.wait(self.HEARTBEAT_CHECK_S):
             with self._lock:
-                self.check_heartbeats()
+                self.check_heartbeats(None if self._processed is None
+                                      else self._processed())
 
     def unplug(self, node_id: int) -> None:
         """Disconnect one amplifier mid-run (its cable pulled)."""
@@ -891,6 +963,11 @@ class EmulatedBusNodes:
 def node_transmitter(msg: can.Message) -> str:
     """Which emulated node sends ``msg``: the node-ID bits of its COB-ID."""
     return f"node{msg.arbitration_id & 0x7F}"
+
+
+def node_transmitter_name(node_id: int) -> str:
+    """The transmitter :func:`node_transmitter` names for node ``node_id``'s frames."""
+    return f"node{node_id & 0x7F}"
 
 
 __all__ = ["AmplifierDemand", "EmulatedBusNodes", "EposEmulator", "MotorBackend",

@@ -49,6 +49,8 @@ class CanScheduler:
         self._running = False
         self.now = (time.monotonic() if realtime else 0.0) if start_time_s is None \
             else start_time_s
+        self._tid: int | None = None  # the event loop thread's ident while it runs
+        self._waiting = 0  # threads blocked in wait_processed / wait_idle
         self.lag_samples_s: list[float] = []  # real time: wall clock - event time per event
         self.errors: list[BaseException] = []
 
@@ -56,12 +58,21 @@ class CanScheduler:
     def time(self) -> float:
         """Current time for a new event: model time in simulation; in real time the
         monotonic clock (never before the last processed event)."""
-        if not self.realtime or threading.get_ident() == self._thread_id():
+        if not self.realtime or threading.get_ident() == self._tid:
             return self.now  # simulated (also free-running) time, or inside an event
         return max(time.monotonic(), self.now)
 
-    def _thread_id(self) -> int | None:
-        return self._thread.ident if self._thread is not None else None
+    def processed_time(self) -> float:
+        """The time up to which every event has run: in real time the monotonic clock,
+        or the first event still queued if the emulation lags behind it; in simulated
+        time the model clock.  What a node can know of the bus at this moment."""
+        if not self.realtime:
+            return self.now
+        wall = time.monotonic()
+        heap = self._heap
+        if heap and heap[0][0] < wall:
+            return max(heap[0][0], self.now)
+        return max(wall, self.now)
 
     @property
     def lock(self) -> threading.RLock:
@@ -71,7 +82,9 @@ class CanScheduler:
     def call_at(self, t: float, fn: Callable[[], None]) -> None:
         with self._cond:
             heapq.heappush(self._heap, (t, next(self._seq), fn))
-            self._cond.notify_all()
+            if self._tid is not None and threading.get_ident() != self._tid:
+                self._cond.notify_all()  # wake the loop: an event from another thread
+            # (the loop looks at the heap again after every event it runs itself)
 
     def _run_one(self) -> None:
         t, _, fn = heapq.heappop(self._heap)
@@ -115,22 +128,29 @@ class CanScheduler:
         return self
 
     def _free_loop(self) -> None:
+        self._tid = threading.get_ident()
         with self._cond:
             while self._running:
                 if not self._heap:
+                    self._cond.notify_all()
                     self._cond.wait(0.05)
                     continue
                 self._run_one()
-                self._cond.notify_all()
+                if self._waiting:
+                    self._cond.notify_all()
 
     def wait_idle(self, timeout_s: float = 1.0) -> bool:
         """Block until no event is queued (free-running or real-time thread)."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while self._heap:
-                if time.monotonic() > deadline:
-                    return False
-                self._cond.wait(0.01)
+            self._waiting += 1
+            try:
+                while self._heap:
+                    if time.monotonic() > deadline:
+                        return False
+                    self._cond.wait(0.01)
+            finally:
+                self._waiting -= 1
         return True
 
     @property
@@ -145,23 +165,31 @@ class CanScheduler:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5.0)
         self._thread = None
+        self._tid = None
 
     def _loop(self) -> None:
+        self._tid = threading.get_ident()
+        heap = self._heap
+        lag = self.lag_samples_s
+        monotonic = time.monotonic
         with self._cond:
             while self._running:
-                if not self._heap:
+                if not heap:
+                    self._cond.notify_all()
                     self._cond.wait(0.1)
                     continue
-                t_next = self._heap[0][0]
-                wall = time.monotonic()
+                t_next = heap[0][0]
+                wall = monotonic()
                 if t_next > wall:
+                    self._cond.notify_all()  # caught up: wake wait_processed
                     self._cond.wait(t_next - wall)
                     continue
-                self.lag_samples_s.append(wall - t_next)
-                if len(self.lag_samples_s) > 200_000:
-                    del self.lag_samples_s[:100_000]
+                lag.append(wall - t_next)
+                if len(lag) > 200_000:
+                    del lag[:100_000]
                 self._run_one()
-                self._cond.notify_all()
+                if self._waiting:
+                    self._cond.notify_all()
 
     def wait_processed(self, t: float, timeout_s: float = 1.0) -> bool:
         """Real time: block until every event up to ``t`` has run (and the clock passed
@@ -173,21 +201,30 @@ class CanScheduler:
             return True
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while True:
-                wall = time.monotonic()
-                if wall >= t and (not self._heap or self._heap[0][0] > t):
-                    return True
-                if wall > deadline:
-                    return False
-                self._cond.wait(min(0.01, max(1e-5, deadline - wall)))
+            self._waiting += 1
+            try:
+                while True:
+                    wall = time.monotonic()
+                    if wall >= t and (not self._heap or self._heap[0][0] > t):
+                        return True
+                    if wall > deadline:
+                        return False
+                    self._cond.wait(min(0.01, max(1e-5, deadline - wall)))
+            finally:
+                self._waiting -= 1
 
 
-@dataclass
 class _Pending:
-    t_submit: float
-    seq: int
-    msg: can.Message
-    transmitter: str
+    """A frame waiting for the bus (``aid``: its identifier, read on every arbitration)."""
+
+    __slots__ = ("t_submit", "seq", "msg", "transmitter", "aid")
+
+    def __init__(self, t_submit: float, seq: int, msg: can.Message, transmitter: str):
+        self.t_submit = t_submit
+        self.seq = seq
+        self.msg = msg
+        self.transmitter = transmitter
+        self.aid = msg.arbitration_id
 
 
 @dataclass
@@ -221,7 +258,9 @@ class SimulatedCanBus:
         self.bitrate_bps = bitrate_bps
         self._queues: dict[str, list[_Pending]] = {}
         self._fifo: dict[str, bool] = {}
+        self._fifo_q: dict[str, bool] = {}  # per queue: FIFO (else priority mailboxes)
         self._endpoints: list[SimCanEndpoint] = []
+        self._receivers: dict[str | None, tuple] = {}  # transmitter -> ((endpoint, own),..)
         self._busy_until = scheduler.now
         self._arbitration_scheduled = False
         self._seq = itertools.count()
@@ -233,11 +272,13 @@ class SimulatedCanBus:
         with self.scheduler.lock:
             if endpoint not in self._endpoints:
                 self._endpoints.append(endpoint)
+            self._receivers = {}
 
     def detach(self, endpoint: SimCanEndpoint) -> None:
         with self.scheduler.lock:
             if endpoint in self._endpoints:
                 self._endpoints.remove(endpoint)
+            self._receivers = {}
             for name in [n for n in self._queues if n.startswith(endpoint.name + "/")
                          or n == endpoint.name]:
                 self._queues[name].clear()
@@ -246,6 +287,8 @@ class SimulatedCanBus:
         """FIFO transmitters send in submission order (e.g. a USB-CAN adapter);
         the others send their lowest pending identifier first (priority mailboxes)."""
         self._fifo[transmitter] = fifo
+        if transmitter in self._queues:
+            self._fifo_q[transmitter] = fifo
 
     # ---- transmission ------------------------------------------------------------------
     def submit(self, msg: can.Message, transmitter: str, delay_s: float = 0.0,
@@ -262,19 +305,34 @@ class SimulatedCanBus:
         msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data),
                           is_extended_id=False, is_remote_frame=msg.is_remote_frame,
                           dlc=msg.dlc)  # our copy: timestamp and channel are set on delivery
-        with self.scheduler.lock:
-            t = self.scheduler.time() + delay_s
+        return self.submit_owned(msg, transmitter, delay_s, replace_pending, at)
+
+    def submit_owned(self, msg: can.Message, transmitter: str, delay_s: float = 0.0,
+                     replace_pending: bool = False, at: float | None = None) -> bool:
+        """:meth:`submit` without the copy, for a sender that hands the message over (a
+        fresh standard frame it never touches again: the bus sets its timestamp and
+        channel on delivery).  The emulated amplifiers' TxPDOs come this way."""
+        sched = self.scheduler
+        with sched.lock:
+            t = sched.time() + delay_s
             if at is not None:
-                t = max(at, self.scheduler.now)
-            q = self._queues.setdefault(transmitter, [])
+                t = max(at, sched.now)
+            q = self._queues.get(transmitter)
+            if q is None:
+                q = self._queues[transmitter] = []
+                self._fifo_q[transmitter] = self._fifo.get(transmitter, False)
             if replace_pending:
+                aid = msg.arbitration_id
                 for p in q:
-                    if p.msg.arbitration_id == msg.arbitration_id:
+                    if p.aid == aid:
                         p.msg = msg
                         self.stats.replaced += 1
                         return True
             q.append(_Pending(t, next(self._seq), msg, transmitter))
-            self._schedule_arbitration(max(t, self._busy_until))
+            if not self._arbitration_scheduled:
+                self._arbitration_scheduled = True
+                sched.call_at(t if t > self._busy_until else self._busy_until,
+                              self._arbitrate)
             return False
 
     def _schedule_arbitration(self, t: float) -> None:
@@ -284,14 +342,13 @@ class SimulatedCanBus:
 
     def _head(self, transmitter: str, now: float) -> _Pending | None:
         best = None
-        if self._fifo.get(transmitter, False):
+        if self._fifo_q.get(transmitter, False):
             for p in self._queues[transmitter]:  # kept in submission order
                 if p.t_submit <= now:
                     return p
             return None
         for p in self._queues[transmitter]:
-            if p.t_submit <= now and (best is None or p.msg.arbitration_id <
-                                      best.msg.arbitration_id):
+            if p.t_submit <= now and (best is None or p.aid < best.aid):
                 best = p
         return best
 
@@ -301,17 +358,42 @@ class SimulatedCanBus:
         if now < self._busy_until:
             self._schedule_arbitration(self._busy_until)
             return
-        heads = [h for name in self._queues if (h := self._head(name, now)) is not None]
-        if not heads:
+        # Every transmitter presents its head (FIFO: its oldest due frame; priority
+        # mailboxes: its lowest due identifier); the lowest identifier wins.
+        best_id = 0x800
+        winners: list[_Pending] = []
+        fifo_q = self._fifo_q
+        for name, q in self._queues.items():
+            if not q:
+                continue
+            head = None
+            if fifo_q[name]:
+                for p in q:  # kept in submission order
+                    if p.t_submit <= now:
+                        head = p
+                        break
+            else:
+                hid = 0x800
+                for p in q:
+                    if p.aid < hid and p.t_submit <= now:
+                        head = p
+                        hid = p.aid
+            if head is None:
+                continue
+            if head.aid < best_id:
+                best_id = head.aid
+                winners = [head]
+            elif head.aid == best_id:
+                winners.append(head)
+        if not winners:
             later = [p.t_submit for q in self._queues.values() for p in q]
             if later:
                 self._schedule_arbitration(min(later))
             return
-        best_id = min(h.msg.arbitration_id for h in heads)
-        winners = [h for h in heads if h.msg.arbitration_id == best_id]
         for w in winners:
             self._queues[w.transmitter].remove(w)
-        if len({(bytes(w.msg.data), w.msg.is_remote_frame) for w in winners}) > 1:
+        if len(winners) > 1 and \
+                len({(bytes(w.msg.data), w.msg.is_remote_frame) for w in winners}) > 1:
             # Two senders of one identifier with different data: bit error, error frame.
             self.stats.collisions += 1
             bits = min(frame_bits(w.msg.arbitration_id, bytes(w.msg.data),
@@ -323,24 +405,29 @@ class SimulatedCanBus:
         else:
             w = winners[0]
             msg = w.msg
-            bits = frame_bits(msg.arbitration_id, bytes(msg.data), msg.is_remote_frame)
+            data = bytes(msg.data)
+            bits = frame_bits(best_id, data, msg.is_remote_frame)
             t_end = now + (bits - IFS_BITS) / self.bitrate_bps
             self._busy_until = now + bits / self.bitrate_bps
-            self.stats.frames += 1
-            self.stats.busy_s += bits / self.bitrate_bps
-            self.stats.per_id[msg.arbitration_id] = self.stats.per_id.get(
-                msg.arbitration_id, 0) + 1
+            stats = self.stats
+            stats.frames += 1
+            stats.busy_s += bits / self.bitrate_bps
+            stats.per_id[best_id] = stats.per_id.get(best_id, 0) + 1
             if self.trace is not None:
-                self.trace.append(TraceRecord(now, t_end, w.transmitter, msg.arbitration_id,
-                                              bytes(msg.data), msg.is_remote_frame))
+                self.trace.append(TraceRecord(now, t_end, w.transmitter, best_id, data,
+                                              msg.is_remote_frame))
             msg.timestamp = t_end  # the submitted message is ours now (submit() copies)
             msg.channel = self.name
             self.scheduler.call_at(t_end, lambda: self._deliver(msg, w.transmitter))
         self._schedule_arbitration(self._busy_until)
 
     def _deliver(self, msg: can.Message, transmitter: str | None) -> None:
-        for ep in list(self._endpoints):
-            own = transmitter is not None and ep.owns(transmitter)
+        receivers = self._receivers.get(transmitter)
+        if receivers is None:  # (re)built after every attach / detach
+            receivers = self._receivers[transmitter] = tuple(
+                (ep, transmitter is not None and ep.owns(transmitter))
+                for ep in self._endpoints)
+        for ep, own in receivers:
             ep._deliver(msg, own)
 
     @property
@@ -402,6 +489,19 @@ class SimCanEndpoint(can.BusABC):
         name = self.name if self._transmitter_of is None else \
             f"{self.name}/{self._transmitter_of(msg)}"
         return self.sim.submit(msg, name, delay_s=delay_s, replace_pending=True)
+
+    def mailbox_sender(self, sub: str) -> Callable[[can.Message, float], bool]:
+        """:meth:`submit_replacing` as controller ``sub`` of this endpoint, without the
+        copy of the message: for an emulated node that hands over a fresh standard frame
+        per call (its TxPDOs) and never touches it again."""
+        name = f"{self.name}/{sub}"
+        submit = self.sim.submit_owned
+
+        def send(msg: can.Message, delay_s: float = 0.0) -> bool:
+            if self.bus_off or self._is_shutdown:
+                return False
+            return submit(msg, name, delay_s, True)
+        return send
 
     def _recv_internal(self, timeout: float | None):
         try:

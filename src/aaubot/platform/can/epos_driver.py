@@ -272,9 +272,11 @@ class EposDriver:
 
     # ---- set-up ------------------------------------------------------------------------
     def _build_tables(self) -> None:
+        self._tpdo_layout: dict[int, tuple[int, str, TxPdo]] = {}  # COB-ID -> dlc, fmt, tx
         for m in self.motors:
             for tx in self.plan.tx_pdos:
                 self._expected[tx.cob_id(m.node_id)] = (m.index, tx)
+                self._tpdo_layout[tx.cob_id(m.node_id)] = (tx.dlc, _TX_FORMAT[tx], tx)
             for base in (COB_EMCY_BASE, COB_SDO_TX, COB_SDO_RX, COB_HEARTBEAT):
                 self._known.add(base + m.node_id)
         self._known |= {COB_NMT, COB_SYNC, COB_CONTROLWORD}
@@ -605,11 +607,16 @@ class EposDriver:
     def command_reserve_s(self) -> float:
         """Worst-case bus time of one cycle's command frames + control word(s), per bus,
         for the modes of the last command sent (a mode switch changes the frames from the
-        next cycle on)."""
+        next cycle on).  Cached per modes: it is read at every SYNC."""
+        modes = self._sent_modes
+        cached = self.__dict__.get("_reserve_of")
+        if cached is not None and cached[0] == modes:
+            return cached[1]
         worst = 0
         for n in self.links:
-            bits = sum(f.worst_bits for f in self.plan.command_cycle_frames(n, self._sent_modes))
+            bits = sum(f.worst_bits for f in self.plan.command_cycle_frames(n, modes))
             worst = max(worst, bits)
+        self._reserve_of = (modes, worst / BITRATE_BPS)
         return worst / BITRATE_BPS
 
     @property
@@ -649,9 +656,10 @@ class EposDriver:
                     msg.timestamp > self._deadline:
                 return
             data = msg.data
-            if len(data) < tx.dlc:
+            dlc, fmt, _ = self._tpdo_layout[cob]  # (enum properties are slow per frame)
+            if len(data) < dlc:
                 return  # a short TxPDO is no sample
-            a, b, c = (struct.unpack_from(_TX_FORMAT[tx], data) + (0,))[:3]
+            a, b, c = (struct.unpack_from(fmt, data) + (0,))[:3]
             if tx is TxPdo.TX1:
                 self.velocity_rpm[index], self.position_qc[index] = a, b
             elif tx is TxPdo.TX2:

@@ -935,18 +935,14 @@ class EmulatedBusNodes:
         self._processed = sim.scheduler.processed_time if sim is not None else None
         if sim is None or sim.scheduler.realtime:  # a timer thread, under the bus's lock
             self._lock = sim.scheduler.lock if sim is not None else threading.RLock()
-            threading.Thread(target=self._check_loop, daemon=True,
-                             name="epos-heartbeat").start()
+            _HeartbeatTimer.join(self)
 
     def check_heartbeats(self, now: float | None = None) -> None:
         for e in self.emulators.values():
             e.check_heartbeat(now)
 
-    def _check_loop(self) -> None:
-        while not self._closed.wait(self.HEARTBEAT_CHECK_S):
-            with self._lock:
-                self.check_heartbeats(None if self._processed is None
-                                      else self._processed())
+    def _check_timers(self) -> None:
+        self.check_heartbeats(None if self._processed is None else self._processed())
 
     def unplug(self, node_id: int) -> None:
         """Disconnect one amplifier mid-run (its cable pulled)."""
@@ -958,6 +954,47 @@ class EmulatedBusNodes:
             e.detach()
         if self._notifier is not None:
             self._notifier.stop(1.0)
+
+
+class _HeartbeatTimer:
+    """One timer thread for every bus group under one lock (the five buses of a run share
+    their scheduler's): every ``HEARTBEAT_CHECK_S`` it runs their consumers' timers, so a
+    real-time run wakes one thread, not five, per check."""
+
+    _timers: dict[int, _HeartbeatTimer] = {}
+    _registry_lock = threading.Lock()
+
+    def __init__(self, lock) -> None:
+        self.lock = lock
+        self.groups: list[EmulatedBusNodes] = []
+
+    @classmethod
+    def join(cls, group: EmulatedBusNodes) -> None:
+        with cls._registry_lock:
+            timer = cls._timers.get(id(group._lock))
+            if timer is None or timer.lock is not group._lock:
+                timer = cls._timers[id(group._lock)] = cls(group._lock)
+                threading.Thread(target=timer._run, daemon=True,
+                                 name="epos-heartbeat").start()
+            timer.groups.append(group)
+
+    def _run(self) -> None:
+        while True:
+            time.sleep(EmulatedBusNodes.HEARTBEAT_CHECK_S)
+            with self._registry_lock:
+                self.groups = [g for g in self.groups if not g._closed.is_set()]
+                groups = list(self.groups)
+                if not groups:
+                    if self._timers.get(id(self.lock)) is self:
+                        del self._timers[id(self.lock)]
+                    return
+            with self.lock:
+                for g in groups:
+                    if not g._closed.is_set():
+                        try:
+                            g._check_timers()
+                        except Exception:  # one group's bug must not stop the others'
+                            log.exception("EPOS heartbeat consumer check failed")
 
 
 def node_transmitter(msg: can.Message) -> str:

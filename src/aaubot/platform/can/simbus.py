@@ -80,7 +80,7 @@ class CanScheduler:
 
     # ---- events ------------------------------------------------------------------------
     def call_at(self, t: float, fn: Callable[[], None]) -> None:
-        with self._cond:
+        with self._lock:  # the condition's own lock (a Condition's `with` is Python code)
             heapq.heappush(self._heap, (t, next(self._seq), fn))
             if self._tid is not None and threading.get_ident() != self._tid:
                 self._cond.notify_all()  # wake the loop: an event from another thread

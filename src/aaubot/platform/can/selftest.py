@@ -309,6 +309,13 @@ class BusyCore:
             self.proc.wait(timeout=5)
 
 
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""In-process real time: the emulation thread and the driver's loop share one interpreter;
+with Python's default 5 ms switch interval a busy emulation keeps the loop waiting for the
+interpreter up to 5 ms after its timer fired - longer than a 2 ms cycle.  The run uses
+0.5 ms (and restores the previous value)."""
+
+
 SELFTEST_EXTENSIONS: dict[str, Callable[[float, float], dict]] = {}
 """Hook for the serial devices (FTS amplifiers, IMU): ``name -> fn(seconds, rate_hz)``
 returning e.g. ``{"fts_amplifiers": 6}`` or ``{"imu": True}``; merged into the selftest
@@ -347,8 +354,14 @@ def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = Tru
         bring_up_s = time.monotonic() - t_up
         amplifiers = sum(1 for e in platform.emulators.values() if e.enabled) \
             if transport == "inprocess" else int(np.count_nonzero(platform.driver._active))
-        with BusyCore(busy_core):
-            result = run_throughput_test(platform, cycles)
+        previous_switch = sys.getswitchinterval()
+        if realtime and transport == "inprocess":
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        try:
+            with BusyCore(busy_core):
+                result = run_throughput_test(platform, cycles)
+        finally:
+            sys.setswitchinterval(previous_switch)
         drv = platform.driver
         faults = [f.to_json() for f in drv.faults]
         ipc_latency = platform.latency_p99_ms() if transport == "hub" else None

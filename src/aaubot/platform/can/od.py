@@ -68,10 +68,12 @@ def _base_object_dictionary(path: str) -> canopen.ObjectDictionary:
 def load_object_dictionary(node_id: int, path: Path | None = None) -> canopen.ObjectDictionary:
     """The ``canopen`` object dictionary of one EPOS 70/10 with ``$NODEID`` resolved.
 
-    The EDS is imported once (``canopen.import_od``); each node ID gets one deep copy
-    whose node-relative defaults (``$NODEID+...``, flagged ``relative`` by canopen) are
-    re-evaluated.  The result is cached and shared (driver and emulator of a node use the
-    same one): treat it as read-only - node state lives in the nodes, not here."""
+    The EDS is imported once (``canopen.import_od``); each node ID gets a copy of its
+    objects and variables (:func:`_copy_object_dictionary`: per-variable shallow copies,
+    the read-only metadata such as value descriptions shared) whose node-relative defaults
+    (``$NODEID+...``, flagged ``relative`` by canopen) are re-evaluated.  The result is
+    cached and shared (driver and emulator of a node use the same one): treat it as
+    read-only - node state lives in the nodes, not here."""
     return _object_dictionary(node_id, str(path or eds_path()))
 
 
@@ -79,7 +81,7 @@ def load_object_dictionary(node_id: int, path: Path | None = None) -> canopen.Ob
 def _object_dictionary(node_id: int, path: str) -> canopen.ObjectDictionary:
     if not 1 <= node_id <= 127:
         raise ValueError(f"CANopen node ID must be 1..127, got {node_id}")
-    od = copy.deepcopy(_base_object_dictionary(path))
+    od = _copy_object_dictionary(_base_object_dictionary(path))
     od.node_id = node_id
     for obj in od.values():
         variables = [obj] if isinstance(obj, canopen.objectdictionary.ODVariable) \
@@ -87,6 +89,29 @@ def _object_dictionary(node_id: int, path: str) -> canopen.ObjectDictionary:
         for var in variables:
             if getattr(var, "relative", False) and var.default_raw:
                 var.default = _node_relative(var.default_raw, node_id)
+    return od
+
+
+def _copy_object_dictionary(base: canopen.ObjectDictionary) -> canopen.ObjectDictionary:
+    """A copy of ``base`` whose objects and variables are new objects (each variable's
+    attributes copied; its metadata dicts, never written, shared): what ``copy.deepcopy``
+    gives for the parts a node can change, at a fraction of its cost (23 nodes: about a
+    second of start-up with deepcopy on this machine)."""
+    od = canopen.ObjectDictionary()
+    od.comments = base.comments
+    od.bitrate = base.bitrate
+    od.node_id = base.node_id
+    od.device_information = base.device_information
+    for obj in base.values():
+        if isinstance(obj, canopen.objectdictionary.ODVariable):
+            od.add_object(copy.copy(obj))
+            continue
+        container = copy.copy(obj)
+        container.subindices = {}
+        container.names = {}
+        for var in obj.values():
+            container.add_member(copy.copy(var))
+        od.add_object(container)
     return od
 
 

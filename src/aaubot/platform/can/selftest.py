@@ -253,7 +253,7 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         if realtime:
             if not drv.wait_samples(max(0.0, drv.read_deadline - drv.clock())) and \
                     sched is not None:  # in-process: let the emulation catch up
-                sched.wait_processed(drv.read_deadline, timeout_s=30.0)
+                _catch_up(sched, drv)
         else:
             sched.run_until(drv.read_deadline, stop=drv._complete.is_set)
         record = drv.end_cycle()
@@ -288,6 +288,19 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
     lag = list(sched.lag_samples_s) if sched is not None and realtime else []
     return ThroughputResult(rate, len(sync_times), samples, lost, repeated, periods, lag,
                             overruns, realtime, util)
+
+
+def _catch_up(sched, drv: EposDriver, timeout_s: float = 30.0) -> None:
+    """In-process real time: wait until the emulation has run up to the read deadline.
+    The master stays alive meanwhile: its heartbeat goes on every producer period (as in
+    :meth:`EposDriver.wait_samples`), so a lagging emulation never sees a master that
+    merely waited for it fall silent."""
+    slice_s = max(drv.config.heartbeat_producer_ms / 1000.0, 0.005)
+    give_up = time.monotonic() + timeout_s
+    while not sched.wait_processed(drv.read_deadline, timeout_s=slice_s):
+        if time.monotonic() > give_up:
+            return
+        drv.heartbeat()
 
 
 class BusyCore:

@@ -79,6 +79,22 @@ def _read_exact(sock: socket.socket, n: int) -> bytes | None:
     return bytes(buf)
 
 
+def _records(sock: socket.socket):
+    """The records arriving on ``sock``, unpacked, until it closes: read in chunks of up
+    to 64 kB (one recv per burst, not one per 24-byte record)."""
+    buf = b""
+    size = RECORD.size
+    while True:
+        chunk = sock.recv(65536)
+        if not chunk:
+            return
+        buf += chunk
+        whole = len(buf) - len(buf) % size
+        if whole:
+            yield from RECORD.iter_unpack(buf[:whole])
+            buf = buf[whole:]
+
+
 class _Writer:
     """Batches records to one socket from any thread (a slow client never blocks a bus)."""
 
@@ -210,11 +226,9 @@ class CanHub:
         ep.add_tx_listener(transmitted)
         writer.put(_pack(HELLO_ACK, bus_no, None, t=time.monotonic()))
         try:
-            while self._running:
-                rec = _read_exact(sock, RECORD.size)
-                if rec is None:
+            for kind, _, fl, dlc, cid, sub, t, data in _records(sock):
+                if not self._running:
                     break
-                kind, _, fl, dlc, cid, sub, t, data = RECORD.unpack(rec)
                 if kind != FRAME or dlc > 8 or cid > 0x7FF:
                     continue  # a malformed record from a client is dropped
                 msg = can.Message(arbitration_id=cid, data=data[:dlc], is_extended_id=False,
@@ -332,11 +346,7 @@ class HubCanBus(can.BusABC):
 
     def _read_loop(self) -> None:
         try:
-            while True:
-                rec = _read_exact(self.sock, RECORD.size)
-                if rec is None:
-                    break
-                kind, _, flags, dlc, cid, _, t, data = RECORD.unpack(rec)
+            for kind, _, flags, dlc, cid, _, t, data in _records(self.sock):
                 if kind == HELLO_ACK:
                     self._ready.set()
                     continue

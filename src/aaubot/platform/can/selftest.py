@@ -253,7 +253,7 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
         if realtime:
             if not drv.wait_samples(max(0.0, drv.read_deadline - drv.clock())) and \
                     sched is not None:  # in-process: let the emulation catch up
-                sched.wait_processed(drv.read_deadline, timeout_s=30.0)
+                _catch_up(sched, drv)
         else:
             sched.run_until(drv.read_deadline, stop=drv._complete.is_set)
         record = drv.end_cycle()
@@ -290,6 +290,19 @@ def run_throughput_test(platform: EmulatedCanPlatform, cycles: int,
                             overruns, realtime, util)
 
 
+def _catch_up(sched, drv: EposDriver, timeout_s: float = 30.0) -> None:
+    """In-process real time: wait until the emulation has run up to the read deadline.
+    The master stays alive meanwhile: its heartbeat goes on every producer period (as in
+    :meth:`EposDriver.wait_samples`), so a lagging emulation never sees a master that
+    merely waited for it fall silent."""
+    slice_s = max(drv.config.heartbeat_producer_ms / 1000.0, 0.005)
+    give_up = time.monotonic() + timeout_s
+    while not sched.wait_processed(drv.read_deadline, timeout_s=slice_s):
+        if time.monotonic() > give_up:
+            return
+        drv.heartbeat()
+
+
 class BusyCore:
     """A CPU-bound child process for the duration of a measurement (the seed's loop ran
     beside other work; the issue asks for the loop's period "with the other core busy")."""
@@ -307,6 +320,13 @@ class BusyCore:
         if self.proc is not None:
             self.proc.kill()  # only the child we started
             self.proc.wait(timeout=5)
+
+
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""In-process real time: the emulation thread and the driver's loop share one interpreter;
+with Python's default 5 ms switch interval a busy emulation keeps the loop waiting for the
+interpreter up to 5 ms after its timer fired - longer than a 2 ms cycle.  The run uses
+0.5 ms (and restores the previous value)."""
 
 
 SELFTEST_EXTENSIONS: dict[str, Callable[[float, float], dict]] = {}
@@ -347,8 +367,14 @@ def selftest(seconds: float, rate_hz: float, plan: PdoPlan, realtime: bool = Tru
         bring_up_s = time.monotonic() - t_up
         amplifiers = sum(1 for e in platform.emulators.values() if e.enabled) \
             if transport == "inprocess" else int(np.count_nonzero(platform.driver._active))
-        with BusyCore(busy_core):
-            result = run_throughput_test(platform, cycles)
+        previous_switch = sys.getswitchinterval()
+        if realtime and transport == "inprocess":
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        try:
+            with BusyCore(busy_core):
+                result = run_throughput_test(platform, cycles)
+        finally:
+            sys.setswitchinterval(previous_switch)
         drv = platform.driver
         faults = [f.to_json() for f in drv.faults]
         ipc_latency = platform.latency_p99_ms() if transport == "hub" else None

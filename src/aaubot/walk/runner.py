@@ -23,7 +23,7 @@ from aaubot.errors import ConfigError
 from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import N_MOTORS
 from aaubot.walk.config import apply_floor_friction, build_tree, robot_limits, sim_config
-from aaubot.walk.truth import TruthObserver, has_fallen, margin_in_phase
+from aaubot.walk.truth import MarginRecorder, TruthObserver, has_fallen
 
 GAIT_PRESETS = {"static": "static", "dynamic": "dynamic"}
 """``--gait`` names -> gait presets (any other preset name or TOML path is passed through)."""
@@ -332,7 +332,7 @@ def _run_walk(opts: WalkOptions, tree: dict, gait_control: dict) -> WalkResult:
                                    / (float(w["video_fps"]) * reference.period_s))))
     bar = _progress(ticks, opts.progress)
     wall_hooks = [0.0]
-    margins: list = []  # (tick, truth sample, phase): support polygons are built afterwards
+    margins = MarginRecorder(ticks)  # the support polygons are built after the run
     from aaubot.viz.live import open_live
 
     try:
@@ -378,7 +378,7 @@ def _run_walk(opts: WalkOptions, tree: dict, gait_control: dict) -> WalkResult:
             log.toe_x[i] = (ts.sole_pose["right"][0][0], ts.sole_pose["left"][0][0])
             if ts.zmp_m is not None:
                 log.zmp_true[i] = ts.zmp_m
-                margins.append((i, ts, reference.phase(k + 1)))  # polygons after the run
+                margins.record(i, ts, reference.phase(k + 1))
             why = has_fallen(ts, float(w["fall_min_base_height_m"]),
                              float(w["fall_max_torso_tilt_deg"]))
             if why is not None and fall["tick"] is None:
@@ -426,9 +426,7 @@ def _run_walk(opts: WalkOptions, tree: dict, gait_control: dict) -> WalkResult:
         robot.close()
     wall = time.perf_counter() - t0
     loop_cpu_s = time.process_time() - cpu0
-    for i, ts, phase in margins:  # the true ZMP's margin in the planned phase's polygon
-        m = margin_in_phase(ts, phase)
-        log.margin_m[i] = np.nan if m is None else m
+    margins.margins_m(log.margin_m)  # the true ZMP's margin in the planned phase's polygon
     log.compute_s[: result.ticks] = result.compute_s
     log = log.trimmed()
     rtf_bare = bare_sim_rtf(tree, reference.q_rad[0]) if sim and opts.measure_bare_sim \

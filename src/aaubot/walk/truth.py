@@ -163,6 +163,43 @@ def margin_in_phase(sample: TruthSample, phase: SupportPhase, desc=None,
     return float(stability_margin(poly, sample.zmp_m[None, :])[0])
 
 
+class MarginRecorder:
+    """What :func:`margin_in_phase` needs of each tick's sample, in arrays preallocated for
+    the whole run (true ZMP, sole poses, toe angles, planned phase): the support polygons
+    are built after the run (a convex hull per tick is too slow for the loop), and the
+    memory of a walk stays what it is after its first tick however long it runs (keeping
+    the samples themselves grew a 200-step walk by about 3.4 KiB per tick)."""
+
+    def __init__(self, ticks: int):
+        n = int(ticks)
+        self.zmp_m = np.full((n, 2), np.nan)
+        self.sole_position_m = np.full((n, 2, 3), np.nan)  # [right, left]
+        self.sole_rotation = np.full((n, 2, 3, 3), np.nan)
+        self.toe_rad = np.full((n, 2), np.nan)
+        self.phase: list[SupportPhase | None] = [None] * n
+
+    def record(self, i: int, sample: TruthSample, phase: SupportPhase) -> None:
+        if sample.zmp_m is None:
+            return
+        self.zmp_m[i] = sample.zmp_m
+        for k, side in enumerate(TOE):
+            self.sole_position_m[i, k], self.sole_rotation[i, k] = sample.sole_pose[side]
+            self.toe_rad[i, k] = sample.toe_rad[side]
+        self.phase[i] = phase
+
+    def margins_m(self, out: np.ndarray, with_toes: bool = True, desc=None) -> None:
+        """``out[i]``: the margin (m) of every recorded tick i, as :func:`margin_in_phase`
+        gives it for the sample (the same arrays, so the same numbers)."""
+        for i, phase in enumerate(self.phase):
+            if phase is None:
+                continue
+            pr, pl = self.sole_position_m[i]
+            poly = support_polygon(phase, (pr, self.sole_rotation[i, 0]),
+                                   (pl, self.sole_rotation[i, 1]), float(self.toe_rad[i, 0]),
+                                   float(self.toe_rad[i, 1]), with_toes, desc)
+            out[i] = float(stability_margin(poly, self.zmp_m[i][None, :])[0])
+
+
 def has_fallen(sample: TruthSample, min_base_height_m: float, max_torso_tilt_deg: float
                ) -> str | None:
     if sample.base_height_m < min_base_height_m:
@@ -173,4 +210,4 @@ def has_fallen(sample: TruthSample, min_base_height_m: float, max_torso_tilt_deg
     return None
 
 
-__all__ = ["TruthObserver", "TruthSample", "has_fallen", "margin_in_phase"]
+__all__ = ["MarginRecorder", "TruthObserver", "TruthSample", "has_fallen", "margin_in_phase"]

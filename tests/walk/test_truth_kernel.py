@@ -46,3 +46,30 @@ def test_kernel_truth_sample_equals_the_list_path(monkeypatch):
             else:
                 assert x == y, name
     assert a.zmp_m is not None and sum(a.fz_n.values()) > 300.0  # standing: ~ its weight
+
+
+def test_margin_recorder_gives_margin_in_phase_of_each_sample():
+    """The walk keeps arrays, not samples, for its margins: the same numbers as
+    margin_in_phase of the samples themselves (bit for bit: the same floats go in)."""
+    from aaubot.dynamics.phases import SupportPhase
+    from aaubot.walk.truth import MarginRecorder, margin_in_phase
+
+    robot = VirtualRobot()
+    truth = TruthObserver(robot)
+    q = np.zeros(19)
+    rec = MarginRecorder(40)
+    expected = np.full(40, np.nan)
+    phases = [SupportPhase.DSP_L, SupportPhase.SSP_R, SupportPhase.DSP_R_T]
+    for k in range(40):
+        q[[3, 9]] = np.radians(k * 0.1)
+        robot.write(position_command(q))
+        robot.step()
+        s = truth.sample()
+        phase = phases[k % 3]
+        rec.record(k, s, phase)
+        m = margin_in_phase(s, phase)
+        expected[k] = np.nan if m is None else m
+    got = np.full(40, np.nan)
+    rec.margins_m(got)
+    assert np.isfinite(expected).sum() == 40  # standing: every tick has a ZMP
+    np.testing.assert_array_equal(got, expected)

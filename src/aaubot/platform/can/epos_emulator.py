@@ -79,6 +79,9 @@ EMULATED_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.PROFIL
 POSITION_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.POSITION})
 ABORT_VALUE_RANGE = 0x06090030
 ABORT_DEVICE_STATE = 0x08000022
+HOMING_MODE = 6  # 0x6060 value of the homing mode (firmware 9.3)
+HOMING_ATTAINED = 1 << 12  # statusword bit 12 in homing mode (Table 13)
+POSITION_REFERENCED = 1 << 15  # statusword bit 15: referenced to the home position
 QUICK_STOP_SETTLE_TICKS = 50
 """Quick stop: ticks after the ramp reached 0 rpm before the power stage goes off even if
 the motor still creeps (|speed| >= 1 rpm under load); the firmware says only "disables
@@ -372,6 +375,9 @@ class EposEmulator:
         self._demand: AmplifierDemand | None = None
         self._quick_stop_rpm = 0.0
         self._quick_stop_settle = 0
+        self._homing_mode = False  # 0x6060 = 6 (homing mode, firmware 9.3)
+        self._homing_attained = False
+        self.home_shift_qc = 0  # position actual = encoder counter + shift (homing)
         self._configure_consumers()
 
     def attach(self, network: canopen.Network,
@@ -414,6 +420,10 @@ class EposEmulator:
             sw |= Statusword.FOLLOWING_ERROR
         if self._setpoint_ack:
             sw |= Statusword.SETPOINT_ACK
+        if self._homing_mode and self._homing_attained:
+            sw |= HOMING_ATTAINED
+        if self.home_shift_qc or self._homing_attained:
+            sw |= POSITION_REFERENCED
         if self.mode in POSITION_MODES and abs(self._target_position_qc - self._sample.
                                                position_qc) <= 10 \
                 and self.state == DriveState.OPERATION_ENABLED:
@@ -453,19 +463,39 @@ class EposEmulator:
         return {
             (int(Obj.STATUSWORD), 0): lambda: self.statusword,
             (int(Obj.CONTROLWORD), 0): lambda: self._controlword,
-            (int(Obj.MODES_OF_OPERATION), 0): lambda: int(self.mode),
-            (int(Obj.MODES_OF_OPERATION_DISPLAY), 0): lambda: int(self.mode),
+            (int(Obj.MODES_OF_OPERATION), 0): lambda: HOMING_MODE if self._homing_mode
+            else int(self.mode),
+            (int(Obj.MODES_OF_OPERATION_DISPLAY), 0): lambda: HOMING_MODE if self._homing_mode
+            else int(self.mode),
             (int(Obj.POSITION_ACTUAL), 0): lambda: self._sample.position_qc,
             (int(Obj.VELOCITY_ACTUAL), 0): lambda: self._sample.velocity_rpm,
             (int(Obj.CURRENT_ACTUAL), 0): lambda: self._sample.current_ma,
-            (int(Obj.ANALOG_INPUTS), 1): lambda: pot_mv_of_code(
-                self._sample.potentiometer_code),
+            (int(Obj.ANALOG_INPUTS), 1): self._analog_input_1_mv,
             (int(Obj.ANALOG_INPUTS), 2): lambda: 0,
             (int(Obj.POSITION_DEMAND), 0): lambda: int(round(self._demand_qc)),
             (int(Obj.FOLLOWING_ERROR_ACTUAL), 0): lambda: max(-32768, min(32767, int(round(
                 self._following_error_qc)))),
             (int(Obj.ERROR_REGISTER), 0): lambda: self._error_register,
         }
+
+    def _analog_input_1_mv(self) -> int:
+        """0x207C.1: the potentiometer; a backend with ``read_potentiometer_code()`` (the
+        emulated robot's power-up model) draws a fresh reading per SDO read."""
+        read = getattr(self.backend, "read_potentiometer_code", None)
+        code = self._sample.potentiometer_code if read is None else read()
+        return pot_mv_of_code(code)
+
+    def _home_actual_position(self) -> None:
+        """Homing method 35 (firmware 9.3.12): the present position becomes the Home
+        position 0x2081; the demands move with it (the motor does not)."""
+        home = self._stored(int(Obj.HOME_POSITION))
+        delta = home - self._sample.position_qc
+        self.home_shift_qc += delta
+        self._sample = replace(self._sample, position_qc=home)
+        self._demand_qc += delta
+        self._position_setting_qc += delta
+        self._target_position_qc += delta
+        self._homing_attained = True
 
     def _getter(self, index: int, sub: int) -> Callable[[], int]:
         live = self._getters.get((index, sub))
@@ -486,7 +516,11 @@ class EposEmulator:
             self._configure_consumers({subindex: int(value)})  # stored after this callback
         elif index == Obj.CONTROLWORD:
             self._apply_controlword(int(value))
+        elif index == Obj.MODES_OF_OPERATION and int(value) == HOMING_MODE:
+            self._homing_mode = True  # the regulator holds; method 35 only (9.3.12)
+            self._homing_attained = False
         elif index == Obj.MODES_OF_OPERATION:
+            self._homing_mode = False
             try:
                 mode = AmplifierMode(int(value))
             except ValueError:
@@ -551,6 +585,12 @@ class EposEmulator:
                     self._position_setting_qc = self._sample.position_qc
                     self._target_position_qc = self._sample.position_qc
                 self.state = D.OPERATION_ENABLED
+        if self._homing_mode and self.state == D.OPERATION_ENABLED and cw & 0x10 \
+                and not prev & 0x10:  # homing operation start (Table 11)
+            if self._stored(int(Obj.HOMING_METHOD)) != 35:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)  # only method 35 is emulated
+            self._home_actual_position()
+            return
         if self.mode == AmplifierMode.PROFILE_POSITION and self.enabled:
             if cw & 0x10 and not prev & 0x10:  # new set-point (Table 6)
                 self._setpoint_ack = True
@@ -787,7 +827,13 @@ class EposEmulator:
                 velocity_rpm=velocity, current_ma=float(self._current_setting_ma),
                 velocity_feedforward_rpm=rate_rpm, gains=self.gains, current_limit_ma=limit,
                 velocity_gains=self.velocity_gains)
-        self._sample = self.backend.step(self._demand)
+        if self.home_shift_qc:  # homed: the backend counts from its power-up zero
+            shift = self.home_shift_qc
+            raw = self.backend.step(replace(self._demand,
+                                            position_qc=self._demand.position_qc - shift))
+            self._sample = replace(raw, position_qc=raw.position_qc + shift)
+        else:
+            self._sample = self.backend.step(self._demand)
         if enabled and mode in POSITION_MODES:
             self._following_error_qc = self._demand_qc - self._sample.position_qc
             if abs(self._following_error_qc) > self._stored(int(Obj.MAX_FOLLOWING_ERROR)):

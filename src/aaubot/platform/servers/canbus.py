@@ -4,7 +4,12 @@
 seed's PEAK adapters), ``socketcan:can0``, ``virtual:aaubot-1`` (python-can's in-process
 bus: both ends must live in one process), or ``hub:127.0.0.1:<port>/<bus>`` for bus
 ``<bus>`` of the multi-process loopback hub (:mod:`aaubot.platform.can.hub`; the
-emulation process hosts it with ``--can-hub``).
+emulation process hosts it with ``--can-hub``).  The hub is also a python-can interface
+of its own, ``aaubot-hub`` (registered at import here and as the ``can.interface`` entry
+point of the package): ``aaubot-hub:127.0.0.1:<port>/<bus>`` opens it through
+``can.Bus(interface="aaubot-hub", channel="<port>/<bus>")``, the call that opens
+``pcan:PCAN_USBBUS1`` (the stand-in robot of ``platform emulate`` writes these specs).
+The hub's token comes from the environment (``AAUBOT_CAN_HUB_TOKEN``).
 A spec that does not open stops start-up with a :class:`DeviceError` naming it.
 """
 
@@ -16,7 +21,16 @@ import can
 
 from aaubot.errors import ConfigError, DeviceError
 
-__all__ = ["open_can_bus", "parse_bus_specs", "hub_available"]
+__all__ = ["HUB_INTERFACE", "open_can_bus", "parse_bus_specs", "hub_available"]
+
+HUB_INTERFACE = "aaubot-hub"
+"""The loopback hub's python-can interface name."""
+
+
+def _register_hub_interface() -> None:
+    from can.interfaces import BACKENDS
+
+    BACKENDS.setdefault(HUB_INTERFACE, ("aaubot.platform.can.hub", "HubCanBus"))
 
 
 def hub_available() -> bool:
@@ -29,7 +43,7 @@ def open_can_bus(spec: str) -> can.BusABC:
     if not sep or not interface or not channel:
         raise ConfigError(f"CAN bus {spec!r}: expected <interface>:<channel>, e.g. "
                           "pcan:PCAN_USBBUS1 or virtual:aaubot-1")
-    if interface == "hub":
+    if interface in ("hub", HUB_INTERFACE):
         if not hub_available():
             raise DeviceError(f"CAN bus {spec!r}: the loopback hub transport "
                               "(aaubot.platform.can.hub) is not installed")
@@ -41,7 +55,11 @@ def open_can_bus(spec: str) -> can.BusABC:
         try:
             # the driver's side: one FIFO transmitter (a USB-CAN adapter), frames
             # delivered to its synchronous listeners (no recv queue)
-            return HubCanBus(rest, name="driver", fifo=True, queue_messages=False)
+            if interface == "hub":
+                return HubCanBus(rest, name="driver", fifo=True, queue_messages=False)
+            _register_hub_interface()
+            return can.Bus(interface=HUB_INTERFACE, channel=rest, name="driver", fifo=True,
+                           queue_messages=False)
         except (OSError, can.CanError, ValueError) as exc:
             raise DeviceError(f"cannot open CAN bus {spec!r}: {exc}") from None
     try:

@@ -85,9 +85,11 @@ class VirtualRobotMotor:
     keeps the last demand for the virtual robot and returns the sample the lockstep put
     here (the motor's state at the end of the present period)."""
 
-    def __init__(self, sample: MotorSample):
+    def __init__(self, sample: MotorSample, read_pot=None):
         self.sample = sample
         self.demand: AmplifierDemand | None = None
+        if read_pot is not None:  # power-up model: a fresh potentiometer reading per SDO
+            self.read_potentiometer_code = read_pot
 
     def step(self, demand: AmplifierDemand) -> MotorSample:
         self.demand = demand
@@ -153,8 +155,14 @@ class LockstepEmulation:
     :attr:`imu_path`)."""
 
     def __init__(self, buses: dict[int, can.BusABC], robot, segment: Segment | None = None,
-                 serial: bool = True, serial_lockstep: bool | None = None):
+                 serial: bool = True, serial_lockstep: bool | None = None,
+                 powerup=None):
+        """``powerup``: a :class:`~aaubot.platform.servers.powerup.PowerUpModel` (the
+        stand-in robot of ``platform emulate``): encoders count from 0 at the initial pose,
+        potentiometers with its offsets, gain errors, noise and drift; None: ideal homing
+        (encoders from joint zero, the virtual robot's own potentiometers)."""
         self.robot = robot
+        self.powerup = powerup
         self.segment = segment
         self.period_s = robot.control_period_s
         self.snapshot = robot.read()  # t = 0: the reading of cycle 1
@@ -165,8 +173,15 @@ class LockstepEmulation:
         self.serial_lockstep = serial_lockstep
         self.serial_frames = 0
         self.serial_late = 0
-        samples = motor_samples(self.snapshot)
-        self.backends = [VirtualRobotMotor(s) for s in samples]
+        self.encoder_origin_qc = np.zeros(N_MOTORS, dtype=np.int64)
+        if powerup is not None:  # the counters start at 0 where the joints stand
+            q0 = robot.ground_truth().joint_position_rad
+            self.encoder_origin_qc[:] = [_UNITS[k].position_qc(q0[m.joint.index])
+                                         for k, m in enumerate(MOTORS_BY_INDEX)]
+        samples = self._samples(self.snapshot)
+        self.backends = [VirtualRobotMotor(s, None if powerup is None else
+                                           (lambda j=m.joint.index: self._read_pot(j)))
+                         for s, m in zip(samples, MOTORS_BY_INDEX, strict=True)]
         self.emulators: dict[int, EposEmulator] = {}  # motor index -> emulator
         self.networks: dict[int, canopen.Network] = {}
         self.buses = buses
@@ -202,6 +217,29 @@ class LockstepEmulation:
         self._control_request = 0
         self.fault_log: list[str] = []
         self._commissioned: list[tuple | None] = [None] * N_MOTORS
+
+    # ---- power-up imperfections (platform emulate) --------------------------------------
+    def _read_pot(self, joint_index: int) -> int:
+        q = self.robot.ground_truth().joint_position_rad[joint_index]
+        return self.powerup.code(joint_index, q, self.model_time_s)
+
+    def _samples(self, snap: SensorSnapshot) -> list[MotorSample]:
+        samples = motor_samples(snap)
+        if self.powerup is None:
+            return samples
+        q = self.robot.ground_truth().joint_position_rad
+        t = getattr(self, "model_time_s", 0.0)
+        return [replace(s, position_qc=s.position_qc - int(self.encoder_origin_qc[k]),
+                        potentiometer_code=self.powerup.code(m.joint.index,
+                                                             q[m.joint.index], t))
+                for k, (s, m) in enumerate(zip(samples, MOTORS_BY_INDEX, strict=True))]
+
+    def _demands_to_robot(self, demands: list) -> list:
+        if self.powerup is None:
+            return demands
+        return [d if d is None else replace(d, position_qc=d.position_qc
+                                            + float(self.encoder_origin_qc[k]))
+                for k, d in enumerate(demands)]
 
     # ---- serial devices ----------------------------------------------------------------
     def _start_serial(self) -> None:
@@ -310,11 +348,12 @@ class LockstepEmulation:
             demands = [b.demand if self.emulators[k].network is not None else None
                        for k, b in enumerate(self.backends)]
             self._apply_commissioning(demands)
-            self.robot.write(command_from_demands(demands))
+            self.robot.write(command_from_demands(self._demands_to_robot(demands)))
             self.robot.step()
             self.steps += 1
             self.snapshot = self.robot.read()
-            for backend, sample in zip(self.backends, motor_samples(self.snapshot),
+            self.model_time_s = t_next
+            for backend, sample in zip(self.backends, self._samples(self.snapshot),
                                        strict=True):
                 backend.sample = sample
             self._history = [*self._history[-2:], (t_next, self.snapshot)]

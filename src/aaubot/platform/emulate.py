@@ -1,0 +1,136 @@
+"""``aaubot platform emulate``: the stand-in robot as its own process.
+
+The virtual robot behind 23 EPOS emulators on the loopback CAN hub (five bit-timed buses,
+127.0.0.1 TCP, token-guarded), six Lorenz FTS amplifier emulators and one Xsens emulator
+on pseudo-terminals.  It shares nothing with the platform but these devices: no shared
+memory, so ``platform up`` / ``probe`` on its device file run exactly the hardware path.
+
+At power-up it behaves like the robot (:mod:`aaubot.platform.servers.powerup`): the
+encoders count from 0 at a non-zero pose, the potentiometers have a hidden zero offset and
+gain error per joint, noise and an optional drift.  The virtual robot advances one control
+period per SYNC on the buses (as in the in-segment emulation): it stands still until a
+CAN server cycles.
+
+``--devices-file F`` (JSON, mode 0600) gets the device arguments a platform needs:
+``{"can": {"1": "aaubot-hub:127.0.0.1:<port>/1", ...}, "fts": [6 pty paths], "imu": pty,
+"can_hub_token": hex}``; the token is what a hub client must present (env
+``AAUBOT_CAN_HUB_TOKEN``; ``platform up --devices-file`` passes it on).  ``--truth-file T``
+gets the stand-in's power-up truth for tests: ``joint_rad`` (19, null for the toes, the
+layout of ``platform up``'s ``homing.joint_rad``) and the hidden potentiometer errors.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run_emulate", "write_private_json"]
+
+log = logging.getLogger(__name__)
+
+
+def write_private_json(path: Path, doc: dict) -> None:
+    """Write ``doc`` to ``path`` atomically, readable by the owner only (it may hold the
+    hub token)."""
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s: float,
+                q0_deg: list[float] | None, powerup, seconds: float | None = None,
+                ready=None) -> int:
+    """Run the stand-in robot until SIGTERM / SIGINT (or ``seconds``)."""
+    from aaubot.platform.can.epos_emulator import node_transmitter
+    from aaubot.platform.can.hub import CanHub
+    from aaubot.platform.can.simbus import SimCanEndpoint
+    from aaubot.platform.servers.emulation import LockstepEmulation, build_robot
+    from aaubot.robot.joints import TOES, Joint
+
+    robot = build_robot(seed, period_s, q0_deg)
+    hub = CanHub(tuple(range(1, 6))).start()  # Table K.1: five buses
+    buses = {n: SimCanEndpoint(sim, "epos", fifo=False, transmitter_of=node_transmitter,
+                               queue_messages=False)
+             for n, sim in hub.system.buses.items()}
+    emu = LockstepEmulation(buses, robot, None, serial=True, serial_lockstep=False,
+                            powerup=powerup)
+    stop = threading.Event()
+    try:
+        q = robot.ground_truth().joint_position_rad
+        devices = {"can": {str(n): f"aaubot-hub:127.0.0.1:{hub.port}/{n}" for n in range(1, 6)},
+                   "fts": emu.fts_paths, "imu": emu.imu_path, "can_hub_token": hub.token_hex,
+                   "pid": os.getpid()}
+        if truth_file is not None:
+            write_private_json(truth_file, {
+                "joint_rad": [None if j in TOES else float(q[j.index]) for j in Joint],
+                "period_s": period_s, "powerup": powerup.describe()})
+        write_private_json(devices_file, devices)
+        thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
+        thread.start()
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, lambda *a: stop.set())
+            signal.signal(signal.SIGINT, lambda *a: stop.set())
+        if ready is not None:
+            ready(devices)
+        t0 = time.monotonic()
+        while not stop.is_set() and thread.is_alive():
+            if seconds is not None and time.monotonic() - t0 >= seconds:
+                break
+            stop.wait(0.1)
+        enabled = [int(k) for k, e in emu.emulators.items() if e.enabled]
+        print(json.dumps({"event": "stopped", "model_time_s": round(emu.model_time_s, 6),
+                          "syncs": emu.syncs, "amplifiers_enabled": len(enabled)}),
+              flush=True)
+        return 0
+    finally:
+        emu.stop()
+        emu.close()
+        for b in buses.values():
+            b.shutdown()
+        hub.close()
+        for path in (devices_file,):
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m aaubot.platform.emulate`` = ``aaubot platform emulate``."""
+    from aaubot.cli import main as cli_main
+
+    return cli_main(["platform", "emulate", *(sys.argv[1:] if argv is None else argv)])
+
+
+def parse_drift(items: list[str]) -> np.ndarray:
+    """``["12=0.5", ...]`` (joint number = deg/s) -> 19 drift rates."""
+    from aaubot.errors import ConfigError
+    from aaubot.robot.joints import ACTUATED, Joint
+
+    rates = np.zeros(19)
+    for item in items:
+        joint, sep, rate = item.partition("=")
+        try:
+            j = Joint.parse(joint.strip())
+            r = float(rate)
+        except (ValueError, KeyError):
+            raise ConfigError(f"--pot-drift {item!r}: expected JOINT=DEG_PER_S") from None
+        if not sep or j not in ACTUATED or not np.isfinite(r) or abs(r) > 100:
+            raise ConfigError(f"--pot-drift {item!r}: expected an actuated joint = a rate "
+                              "within +-100 deg/s")
+        rates[j.index] = r
+    return rates
+
+
+if __name__ == "__main__":
+    sys.exit(main())

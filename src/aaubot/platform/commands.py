@@ -22,6 +22,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     register_serial(groups)
     from aaubot.platform.up import register_core  # shared memory, servers: `platform up`
     register_core(groups)
+    from aaubot.platform.emulate import register_emulate  # the stand-in robot
+    register_emulate(groups)
 
 
 def decode_subparsers(groups: dict[str, argparse._SubParsersAction]) \

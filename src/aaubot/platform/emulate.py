@@ -134,3 +134,85 @@ def parse_drift(items: list[str]) -> np.ndarray:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def register_emulate(groups) -> None:
+    from aaubot.cli_types import nonnegative_float, output_file, positive_float, seed_int
+
+    p = groups["platform"].add_parser(
+        "emulate", help="the stand-in robot as its own process (EPOS on the loopback CAN hub, "
+                        "FTS and IMU on ptys); writes the device arguments to a file",
+        description=__doc__.split("\n\n")[1])
+    p.add_argument("--devices-file", type=output_file, required=True, metavar="F",
+                   help="write the device arguments here (JSON: can, fts, imu; mode 0600; "
+                        "removed at exit)")
+    p.add_argument("--truth-file", type=output_file, default=None, metavar="T",
+                   help="write the true power-up joint angles (joint_rad, 19, rad, null for "
+                        "the toes) and the hidden potentiometer errors here (for tests)")
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="seed of the virtual robot's noise and of the hidden errors")
+    p.add_argument("--q0-deg", default=None, metavar="A,B,...",
+                   help="power-up pose: 19 joint angles in deg (seed order; default the "
+                        "virtual robot's standing pose)")
+    p.add_argument("--gait", default=None, metavar="PRESET",  # None: see _q0_of
+                   help="power-up pose: the first pose of this gait's walk (as `aaubot walk "
+                        "--gait PRESET` starts); default: static's (the walk's default), "
+                        "unless --q0-deg is given")
+    p.add_argument("--pot-offset-rms", type=nonnegative_float, default=20.0, metavar="STEPS",
+                   help="spread of the potentiometers' hidden zero offsets, ADC steps "
+                        "(0.098 deg each; default 20)")
+    p.add_argument("--pot-gain-rms", type=nonnegative_float, default=0.01, metavar="FRACTION",
+                   help="spread of the hidden relative gain errors (default 0.01)")
+    p.add_argument("--pot-noise", type=nonnegative_float, default=1.0, metavar="STEPS",
+                   help="potentiometer noise per reading, ADC steps RMS (default 1)")
+    p.add_argument("--pot-drift", action="append", default=[], metavar="JOINT=DEG_PER_S",
+                   help="drift of one joint's potentiometer, deg per s of model time "
+                        "(repeatable; default none)")
+    p.add_argument("--period", type=positive_float, default=0.004, metavar="S",
+                   help="model time per SYNC, s (the platform's control period; default "
+                        "0.004, seed 250 Hz)")
+    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
+                   help="stop after S s of wall time (default: until SIGTERM / Ctrl-C)")
+    p.set_defaults(func=_cmd_emulate)
+
+
+def _q0_of(args) -> list[float] | None:
+    from aaubot.errors import ConfigError
+
+    if args.q0_deg is None and args.gait is None:
+        args.gait = "static"  # the walk's default gait: a non-zero pose (knees bent)
+    if args.q0_deg is not None and args.gait is not None:
+        raise ConfigError("give --q0-deg or --gait, not both")
+    if args.q0_deg is not None:
+        try:
+            q = [float(v) for v in args.q0_deg.split(",")]
+        except ValueError:
+            raise ConfigError("--q0-deg: 19 comma-separated numbers (deg)") from None
+        if len(q) != 19 or not all(np.isfinite(q)):
+            raise ConfigError(f"--q0-deg: 19 finite angles (deg), got {len(q)}")
+        return q
+    if args.gait is not None:
+        from aaubot.walk.config import build_tree
+        from aaubot.walk.runner import plan_reference
+
+        tree = build_tree({})
+        ref, _ = plan_reference(tree, args.gait, 1)
+        return [float(v) for v in np.degrees(ref.q_rad[0])]
+    return None
+
+
+def _cmd_emulate(args) -> int:
+    from aaubot.platform.servers.powerup import PowerUpModel
+
+    model = PowerUpModel(seed=args.seed, zero_offset_steps_rms=args.pot_offset_rms,
+                         gain_error_rms=args.pot_gain_rms, noise_steps_rms=args.pot_noise,
+                         drift_deg_per_s=parse_drift(args.pot_drift))
+    q0 = _q0_of(args)
+
+    def ready(devices: dict) -> None:
+        print(json.dumps({"event": "ready", "devices_file": str(args.devices_file),
+                          "pid": os.getpid()}), flush=True)
+
+    return run_emulate(Path(args.devices_file), None if args.truth_file is None else
+                       Path(args.truth_file), args.seed, args.period, q0, model,
+                       args.seconds, ready)

@@ -1,6 +1,10 @@
 """``aaubot platform up``: start the whole platform, show its status, stop it cleanly.
 
-``--emulate`` (the only mode on a machine without the robot) starts the emulated devices
+On device arguments (``--can N=<interface>:<channel>`` x5, ``--fts PORT`` x6, ``--imu PORT``
+or ``--devices-file F``) it starts the CAN server, the RS485 and IMU servers on them, homes
+the encoders from the potentiometers (``--robot-config``, default the checked-in
+robot.toml) and then runs as on the robot; the first JSON line gives ``homing`` (``homed``,
+``joint_rad``: 19 angles, null for the toes).  ``--emulate`` starts the emulated devices
 (one virtual robot behind them), the drivers, the sensor and actuator servers and, with
 ``--mirror-port``, the TCP mirror; every second it prints each server's state and rate
 and each device group's rate and watchdog health.  Ctrl-C, SIGTERM, SIGHUP or
@@ -48,7 +52,22 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
         "up", help="start the platform (emulated devices, drivers, servers, mirror)",
         description=__doc__.split("\n\n")[1])
     p.add_argument("--emulate", action="store_true",
-                   help="emulated devices backed by the virtual robot (required here)")
+                   help="emulated devices backed by the virtual robot, in this platform's "
+                        "shared memory (fault injection with --unplug)")
+    from aaubot.platform.devices import add_device_arguments
+
+    add_device_arguments(p)
+    p.add_argument("--robot-config", type=Path, default=None, metavar="TOML",
+                   help="robot configuration (wiring, signs, potentiometer calibration; "
+                        "default: the checked-in robot.toml)")
+    p.add_argument("--read-window", type=positive_float, default=None, metavar="S",
+                   help="on device arguments: how long a cycle waits for the amplifiers' "
+                        "TxPDOs, s (default: the bus time of real amplifiers; the loopback "
+                        "hub of `platform emulate` needs about 0.25)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="on device arguments: cycle only when an attached controller has "
+                        "sent the cycle's command (reproducible runs on a stand-in robot); "
+                        "the robot runs in real time (default)")
     p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
                    help="run S seconds, then shut down (default: until Ctrl-C, SIGTERM or "
                         "SIGHUP)")
@@ -130,28 +149,43 @@ def _restore_handlers(old: dict) -> None:
 def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
            unplug: list[tuple[str, int, float]], as_json: bool, out=None,
            can_transport: str = "hub", estop_at: float | None = None,
-           live_port: int | None = None, mcap_path: Path | None = None) -> int:
+           live_port: int | None = None, mcap_path: Path | None = None, devices=None,
+           robot_config: Path | None = None, read_window_s: float | None = None,
+           lockstep: bool = False, name: str | None = None) -> int:
+    """``devices``: a :class:`~aaubot.platform.devices.DeviceArgs` (the hardware path);
+    None: the in-segment emulation."""
     out = sys.stdout if out is None else out
     handlers = _install_stop_handlers()
     try:
         return _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
-                       estop_at, live_port, mcap_path)
+                       estop_at, live_port, mcap_path, devices, robot_config, read_window_s,
+                       lockstep, name)
     finally:
         _restore_handlers(handlers)
 
 
 def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
-            estop_at, live_port=None, mcap_path=None) -> int:
+            estop_at, live_port=None, mcap_path=None, devices=None, robot_config=None,
+            read_window_s=None, lockstep=False, name=None) -> int:
     from aaubot.platform.robotio import PlatformConfig
     from aaubot.platform.servers.supervisor import Platform
     from aaubot.platform.shm.layout import DeviceKind
     from aaubot.robotio.interface import AmplifierMode
 
-    config = PlatformConfig(mode=AmplifierMode[mode.upper()], lockstep=False,
+    config = PlatformConfig(name=name, mode=AmplifierMode[mode.upper()], lockstep=lockstep,
                             mirror_port=mirror_port, seed=seed, can_transport=can_transport)
     stopped_by: str | None = None
     try:
-        plat = Platform.start_emulated(config)
+        if devices is None:
+            plat = Platform.start_emulated(config)
+        else:
+            if robot_config is not None:  # refuse a bad file before any process starts
+                from aaubot.platform.config import load_config
+
+                load_config(robot_config)
+            plat = Platform.start_hardware(
+                devices, config, None if robot_config is None else str(robot_config),
+                read_window_s, hub_token=devices.hub_token)
     except (KeyboardInterrupt, _Stop) as exc:  # start-up cleaned up after itself
         why = "SIGINT" if isinstance(exc, KeyboardInterrupt) else str(exc)
         print(f"aaubot: {why} during start-up: stopped", file=sys.stderr)
@@ -175,14 +209,17 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
     try:
         try:
             shm = f"/dev/shm/aaubot-{plat.name}"
+            homing = plat.homing()
             if as_json:  # one JSON document per line, this one first
-                print(json.dumps({"event": "up", "shared_memory": shm, "pid": os.getpid(),
+                print(json.dumps({"event": "up", "shared_memory": shm, "name": plat.name,
+                                  "pid": os.getpid(), "homing": homing,
                                   "mirror": list(plat.mirror_address or ()) or None}),
                       file=out, flush=True)
             else:
                 if plat.mirror_address:
                     print(f"mirror on {plat.mirror_address[0]}:{plat.mirror_address[1]}",
                           file=out)
+                print(_homing_line(homing), file=out)
                 print(f"platform up (shared memory {shm}); Ctrl-C stops", file=out,
                       flush=True)
             next_print = t0 + 1.0
@@ -225,16 +262,33 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
                 report = plat.close()
         finally:
             _restore_handlers(ignored)
+    if devices is not None:  # only an emulation sees the power stages
+        report["amplifiers_enabled_at_exit"] = None
     final = final_report(report, faults, stopped_by, seconds, estop_at)
+    final["homing"] = report.get("homing")
     if as_json:
         print(json.dumps(final), file=out, flush=True)
     else:
         print(f"shut down ({final['shutdown']}): amplifiers enabled at exit: "
-              f"{len(final['amplifiers_enabled_at_exit'])}; safe state: "
+              f"{_count(final['amplifiers_enabled_at_exit'])}; safe state: "
               f"{final['safe_state_reason']}"
               + (f"; emergency stop latency {final['estop_latency_cycles']} cycles"
                  if "estop_latency_cycles" in final else ""), file=out, flush=True)
     return 1 if final["shutdown"] == "fault" else 0
+
+
+def _count(enabled) -> str:
+    return "unknown (real amplifiers)" if enabled is None else str(len(enabled))
+
+
+def _homing_line(homing: dict) -> str:
+    import math
+
+    if not homing["homed"]:
+        return f"NOT HOMED: {homing.get('reason', '')}"
+    angles = ", ".join(f"{k + 1}:{math.degrees(v):.2f}" for k, v in
+                       enumerate(homing["joint_rad"]) if v is not None)
+    return f"homed ({homing['source']}), joint angles deg: {angles}"
 
 
 def _ignore_signals() -> dict:
@@ -285,8 +339,18 @@ def final_report(report: dict, faults: list[str], stopped_by: str | None,
 
 
 def _cmd_up(args) -> int:
-    if not args.emulate:
-        raise ConfigError("no robot attached: run `aaubot platform up --emulate`")
+    from aaubot.platform.devices import devices_from_args
+
+    devices = devices_from_args(args)
+    if devices is not None and args.emulate:
+        raise ConfigError("give either --emulate or device arguments, not both")
+    if devices is None and not args.emulate:
+        raise ConfigError("no devices given: --can N=<interface>:<channel> x5, --fts PORT "
+                          "x6, --imu PORT (or --devices-file F), or --emulate")
+    if devices is not None and args.unplug:
+        raise ConfigError("--unplug needs --emulate (fault injection inside the emulation)")
     return run_up(args.seconds, args.mirror_port, args.mode, args.seed, args.unplug, args.json,
                   can_transport=args.can_transport, estop_at=args.estop_at,
-                  live_port=args.live, mcap_path=args.mcap)
+                  live_port=args.live, mcap_path=args.mcap, devices=devices,
+                  robot_config=args.robot_config, read_window_s=args.read_window,
+                  lockstep=args.lockstep)

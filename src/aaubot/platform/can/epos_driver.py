@@ -122,6 +122,7 @@ class FaultReason(Enum):
     DEVICE_SILENT = "device_silent"
     ENABLE_FAILED = "enable_failed"
     EMERGENCY_STOP = "emergency_stop"
+    ENCODER_POTENTIOMETER = "encoder_potentiometer"  # the watch (platform.watch), layer 2
 
 
 @dataclass(frozen=True)

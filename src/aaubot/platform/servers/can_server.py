@@ -107,9 +107,21 @@ class CanServer:
     """The CAN side of the platform on an attached segment and opened buses."""
 
     def __init__(self, segment: Segment, buses: dict[int, can.BusABC],
-                 config: CanServerConfig | None = None, commissioning=None):
+                 config: CanServerConfig | None = None, commissioning=None,
+                 robot_config=None, home: bool = False, read_window_s: float | None = None):
+        """``robot_config``: a :class:`~aaubot.platform.config.RobotConfig` (potentiometer
+        calibration of the published absolute angles, homing and watch settings);
+        ``home``: home the encoders from the potentiometers at start-up and watch them
+        while running (the robot; :mod:`aaubot.platform.homing`, :mod:`.watch`);
+        ``read_window_s``: how long a cycle waits for its TxPDOs (default: the bus time of
+        real amplifiers; a slow transport such as the loopback hub needs more)."""
         self.segment = segment
         self.config = config or CanServerConfig()
+        self.robot_config = robot_config
+        self.home = home
+        self.homing = None
+        self.pot_watch = None  # the encoder-potentiometer watch (homed platforms)
+        self.watch_trip = None
         flags = segment.read("flags")
         self.lockstep = bool(flags["lockstep"])
         # Emulated devices answer when the emulation gets to it, not within the bus time
@@ -120,6 +132,10 @@ class CanServer:
         self.period_s = segment.period_s
         self.read_window_s = self.config.lockstep_read_window_s if self.lockstep else \
             self.config.emulated_read_window_s
+        if read_window_s is not None:
+            self.wide_window = True
+            self.read_window_s = max(read_window_s, self.read_window_s) if self.lockstep \
+                else read_window_s
         rate = 1.0 / (self.read_window_s if self.wide_window else self.period_s)
         from aaubot.platform.can.commissioning import Commissioning
 
@@ -144,6 +160,8 @@ class CanServer:
         self.rate_hz = 0.0
         self._estop_seen = [int(segment.read("estop_request", k)["request"])
                             for k in range(ESTOP_SOURCES)]
+        self._pots = None if robot_config is None else \
+            [robot_config.pot(m.joint) for m in MOTORS_BY_INDEX]
         self._status("starting")
 
     # ---- reporting ---------------------------------------------------------------------
@@ -167,9 +185,75 @@ class CanServer:
     def start(self) -> None:
         """Configure every amplifier by SDO and enable them (DeviceError names the node)."""
         self.driver.configure()
+        if self.home:
+            self._home()
         self.driver.start()
+        if not self.home:
+            self._write_homing_ideal()
         self._status(f"amplifiers enabled (holding in {self.plan.position_mode.name.lower()} "
                      f"mode, plan {self.plan.name})", ServerState.RUNNING)
+
+    def _home(self) -> None:
+        from aaubot.platform.config import default_config
+        from aaubot.platform.homing import HomingError, home_driver
+        from aaubot.platform.watch import PotWatch
+
+        cfg = self.robot_config or default_config()
+        self._status("homing from the potentiometers", ServerState.STARTING)
+        try:
+            self.homing = home_driver(self.driver, cfg)
+        except HomingError as exc:
+            self._write_homing(False, np.full(19, np.nan), str(exc), {})
+            raise
+        self._write_homing(True, self.homing.joint_rad, "", self.homing.readings)
+        if self.segment.read("flags")["enable"][int(Measurement.POTENTIOMETER)]:
+            self.pot_watch = PotWatch(cfg, joint_units)
+        else:
+            log.warning("CAN server: potentiometer measurement off: no encoder-potentiometer "
+                        "watch")
+
+    def _write_homing(self, homed: bool, joint_rad, reason: str, readings) -> None:
+        from aaubot.platform.shm.layout import HOMING_DTYPE, HOMING_REASON_BYTES, HomingSource
+
+        rec = np.zeros(1, HOMING_DTYPE)[0]
+        rec["stamp_ns"] = time.monotonic_ns()
+        rec["homed"] = int(homed)
+        rec["source"] = int(HomingSource.POTENTIOMETERS if homed and self.home else
+                            HomingSource.IDEAL if homed else HomingSource.NONE)
+        rec["joint_rad"] = joint_rad
+        rec["sigma_steps"] = np.nan
+        for j, r in readings.items():
+            rec["sigma_steps"][j.index] = r.sigma_steps
+            rec["samples"][j.index] = r.samples
+            rec["rejected"][j.index] = r.rejected
+        rec["reason"] = reason.encode()[:HOMING_REASON_BYTES - 1]
+        self.segment.write("homing", rec)
+
+    def _write_homing_ideal(self) -> None:
+        """Without homing: the emulated encoders count from joint zero (the in-segment
+        emulation, ideal homing) -- homed; otherwise (real amplifiers) not homed."""
+        flags = self.segment.read("flags")
+        q = np.full(19, np.nan)
+        if flags["emulate"]:
+            for m in self.driver.motors:
+                if m.unit == 1:
+                    q[m.joint.index] = _UNITS[m.index].position_rad(
+                        int(self.driver.position_qc[m.index]))
+            self._write_homing(True, q, "", {})
+        else:
+            self._write_homing(False, q, "not homed: the CAN server ran without --home", {})
+
+    def _watch(self) -> None:
+        trip = self.pot_watch.update(self.driver.position_qc, self.driver.pot_mv)
+        if trip is None or self.watch_trip is not None:
+            return
+        self.watch_trip = trip
+        log.error("CAN server: %s", trip.detail)
+        if trip.layer == 3:
+            self.emergency_stop(trip.detail)
+        else:
+            self.driver.enter_safe_state(DriverFault(FaultReason.ENCODER_POTENTIOMETER,
+                                                     trip.detail))
 
     # ---- one cycle ---------------------------------------------------------------------
     def _publish(self, record) -> None:
@@ -189,7 +273,8 @@ class CanServer:
             mot["position_rad"][k] = u.position_rad(int(d.position_qc[k]))
             mot["velocity_rad_s"][k] = u.velocity_rad_s(int(d.velocity_rpm[k]))
             mot["current_a"][k] = u.current_a(int(d.current_ma[k]))
-            mot["absolute_rad"][k] = pot_angle_of_mv(int(d.pot_mv[k]))
+            mot["absolute_rad"][k] = pot_angle_of_mv(int(d.pot_mv[k])) if self._pots is None \
+                else self._pots[k].angle_rad_of_mv(int(d.pot_mv[k]))
         mot["sequence"] = self.watch.samples
         mot["stamp_ns"] = self.watch.last_ns
         mot["fresh"] = fresh
@@ -310,6 +395,8 @@ class CanServer:
         d.wait_samples(window)
         record = d.end_cycle()
         self._publish(record)
+        if self.pot_watch is not None and not d.safe and d.estop is None:
+            self._watch()
         problems = platform_problems(self.segment, (DeviceKind.FTS, DeviceKind.IMU))
         if problems and not d.safe:
             d.enter_safe_state(DriverFault(FaultReason.DEVICE_SILENT,
@@ -419,6 +506,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--commissioning", default=None, metavar="JSON",
                    help="the amplifiers' SDO commissioning (0x60FB, 0x60F9, 0x6065) as "
                         "Commissioning JSON; default: seed Table 7.1, V2, 2000 qc")
+    p.add_argument("--robot-config", default=None, metavar="TOML",
+                   help="robot configuration (potentiometer calibration, homing, watch); "
+                        "default: the checked-in robot.toml when --home is given")
+    p.add_argument("--home", action="store_true",
+                   help="home the encoders from the potentiometers before enabling, and "
+                        "watch encoder against potentiometer while running")
+    p.add_argument("--read-window-s", type=float, default=None, metavar="S",
+                   help="how long a cycle waits for its TxPDOs (default: real amplifiers' "
+                        "bus time; the loopback hub needs ~0.25 s)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="can-server: %(message)s")
     try:
@@ -429,8 +525,15 @@ def main(argv: list[str] | None = None) -> int:
         buses = {n: open_can_bus(s) for n, s in specs.items()}
         from aaubot.platform.can.commissioning import Commissioning
 
+        robot_config = None
+        if args.robot_config is not None or args.home:
+            from aaubot.platform.config import load_config
+
+            robot_config = load_config(args.robot_config)
         server = CanServer(seg, buses, commissioning=None if args.commissioning is None
-                           else Commissioning.from_json(args.commissioning))
+                           else Commissioning.from_json(args.commissioning),
+                           robot_config=robot_config, home=args.home,
+                           read_window_s=args.read_window_s)
         server.start()
     except AaubotError as exc:
         print(f"can-server: error: {exc}", file=sys.stderr, flush=True)

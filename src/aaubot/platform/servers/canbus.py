@@ -28,9 +28,18 @@ HUB_INTERFACE = "aaubot-hub"
 
 
 def _register_hub_interface() -> None:
-    from can.interfaces import BACKENDS
+    """The package's ``can.interface`` entry point registers the hub with python-can when
+    the package is installed; a tree run from its sources (PYTHONPATH) registers it here,
+    the way python-can itself builds its table of interfaces from the entry points."""
+    import can.interfaces
+    import can.util
 
-    BACKENDS.setdefault(HUB_INTERFACE, ("aaubot.platform.can.hub", "HubCanBus"))
+    if HUB_INTERFACE in can.util.VALID_INTERFACES:
+        return
+    can.interfaces.BACKENDS[HUB_INTERFACE] = ("aaubot.platform.can.hub", "HubCanBus")
+    valid = frozenset(sorted(can.interfaces.BACKENDS))
+    can.interfaces.VALID_INTERFACES = valid
+    can.util.VALID_INTERFACES = valid
 
 
 def hub_available() -> bool:

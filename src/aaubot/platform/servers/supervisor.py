@@ -126,6 +126,78 @@ class Platform:
             raise
         return plat
 
+    @classmethod
+    def start_hardware(cls, devices, config, robot_config_path: str | None = None,
+                       read_window_s: float | None = None, home: bool = True,
+                       hub_token: str | None = None) -> Platform:
+        """Start the platform on device arguments (seed 4.4.2), as on the robot:
+        ``devices`` = a :class:`~aaubot.platform.probe.DeviceArgs` (five CAN buses, six FTS
+        ports, the IMU port).  The CAN server homes the encoders from the potentiometers
+        (``home``) with the robot configuration at ``robot_config_path`` (default: the
+        checked-in one).  ``hub_token``: the loopback hub's token (environment of the CAN
+        server only)."""
+        name = config.name or f"p{os.getpid()}-{time.monotonic_ns() % 100000}"
+        seg = Segment.create(name, config.period_s, replace=True)
+        flags = np.zeros(1, FLAGS_DTYPE)[0]
+        for m in config.enable:
+            flags["enable"][int(m)] = 1
+        flags["mode"] = int(AmplifierMode(config.mode))
+        flags["emulate"] = 0
+        flags["lockstep"] = int(config.lockstep)
+        seg.write("flags", flags)
+        plat = cls(name, seg)
+        try:
+            plat._start_hardware_children(config, devices, robot_config_path, read_window_s,
+                                          home, hub_token)
+        except BaseException:
+            plat.close()
+            raise
+        return plat
+
+    def _start_hardware_children(self, config, devices, robot_config_path, read_window_s,
+                                 home, hub_token) -> None:
+        from aaubot.platform.can.commissioning import Commissioning
+        from aaubot.platform.can.hub import TOKEN_ENV
+
+        n = self.name
+        commissioning = (config.commissioning or Commissioning()).to_json()
+        args = [f"--shm={n}", f"--commissioning={commissioning}",
+                *[f"--bus={b}={spec}" for b, spec in sorted(devices.can.items())]]
+        if home:
+            args.append("--home")
+        if robot_config_path is not None:
+            args.append(f"--robot-config={robot_config_path}")
+        if read_window_s is not None:
+            args.append(f"--read-window-s={read_window_s:g}")
+        env = {TOKEN_ENV: hub_token} if hub_token else None
+        self._spawn("CAN server", ServerRole.CAN, _python_module(
+            "aaubot.platform.servers.can_server", *args), False, env_extra=env)
+        # the serial servers once the CAN server is homed and cycling: a stand-in robot's
+        # FTS and IMU emulators stream on its model clock, which stands until then (the
+        # robot's own devices stream anyway; their 5 s failure timer must not run out
+        # during the homing)
+        self._wait_running(config.start_timeout_s)
+        self.fts_paths, self.imu_path = list(devices.fts), devices.imu
+        if self.fts_paths:
+            self._spawn("RS485 server", ServerRole.RS485, _python_module(
+                "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
+                *[f"--fts={p}" for p in self.fts_paths]), False)
+        if self.imu_path:
+            self._spawn("IMU server", ServerRole.IMU, _python_module(
+                "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
+                f"--imu={self.imu_path}"), False)
+        if config.mirror_port is not None:
+            mirror = self._spawn("mirror", ServerRole.MIRROR, _python_module(
+                "aaubot.platform.servers.mirror", f"--shm={n}",
+                f"--port={config.mirror_port}"), True)
+            addr = self._read_first_line(mirror, config.start_timeout_s)
+            self.mirror_address = (addr["host"], int(addr["port"]))
+        self._wait_running(config.start_timeout_s)
+
+    def homing(self) -> dict:
+        """The segment's homing record as ``platform up`` reports it."""
+        return homing_report(self.segment)
+
     def _spawn(self, name: str, role: ServerRole, cmd: list[str], first_line: bool,
                env_extra: dict[str, str] | None = None) -> _Child:
         fd, log_path = tempfile.mkstemp(prefix=f"aaubot-{name}-", suffix=".log")
@@ -294,6 +366,7 @@ class Platform:
         emu = self.segment.read("emulation")
         enabled = [device_name(DeviceKind.EPOS, k) for k in range(len(emu["drive_enabled"]))
                    if emu["drive_enabled"][k] and emu["node_present"][k]]
+        report["homing"] = homing_report(self.segment)
         report["amplifiers_enabled_at_exit"] = enabled
         report["heartbeat_disabled"] = int(np.count_nonzero(emu["heartbeat_disables"]))
         estop = estop_report(self.segment)
@@ -317,6 +390,24 @@ class Platform:
                 pass
         self.segment.close()
         return report
+
+
+def homing_report(segment: Segment) -> dict:
+    """``homed`` and ``joint_rad`` (19, null for the toes and unhomed joints), ``source``
+    (potentiometers / ideal / none) and, if not homed, ``reason``."""
+    from aaubot.platform.shm.layout import HomingSource
+
+    rec = segment.read("homing")
+    q = [None if not np.isfinite(v) else round(float(v), 9) for v in rec["joint_rad"]]
+    out = {"homed": bool(rec["homed"]), "joint_rad": q,
+           "source": HomingSource(int(rec["source"])).name.lower()}
+    reason = bytes(rec["reason"]).decode(errors="replace")
+    if reason:
+        out["reason"] = reason
+    if rec["source"] == int(HomingSource.POTENTIOMETERS):
+        out["samples"] = [int(v) for v in rec["samples"]]
+        out["rejected"] = [int(v) for v in rec["rejected"]]
+    return out
 
 
 def estop_report(segment: Segment) -> dict | None:

@@ -42,7 +42,8 @@ from aaubot.robot.wiring import N_CAN_BUSES, N_MOTORS
 __all__ = [
     "MAGIC", "LAYOUT_VERSION", "HEADER_SIZE", "SHM_DIR", "RING_SLOTS", "N_FTS_AMPLIFIERS",
     "Measurement", "ServerRole", "ServerState", "DeviceHealth", "DeviceKind", "DEVICE_SLOTS",
-    "BLOCKS", "BlockSpec", "Segment", "ShmLayoutError", "device_slot", "layout_hash",
+    "BLOCKS", "BlockSpec", "HOMING_DTYPE", "HOMING_REASON_BYTES", "HomingSource",
+    "Segment", "ShmLayoutError", "device_slot", "layout_hash",
     "CYCLE_DTYPE", "EPOS_DTYPE", "FTS_DTYPE", "IMU_DTYPE", "FLAGS_DTYPE", "COMMAND_DTYPE",
     "RING_HEAD_DTYPE", "ACTUATOR_DTYPE", "SERVER_DTYPE", "DEVICE_DTYPE", "EMULATION_DTYPE",
     "EMU_CONTROL_DTYPE", "MESSAGE_BYTES", "ESTOP_REQUEST_DTYPE", "ESTOP_STATE_DTYPE",
@@ -50,7 +51,7 @@ __all__ = [
 ]
 
 MAGIC = b"AAUBOTSM"
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 HEADER_SIZE = 1024
 SHM_DIR = Path("/dev/shm")
 RING_SLOTS = 16
@@ -87,6 +88,14 @@ class ServerRole(IntEnum):
     MIRROR = 4
     EMULATION = 5
     CONTROLLER = 6
+
+
+class HomingSource(IntEnum):
+    """Where the encoder references came from."""
+
+    NONE = 0  # not homed (yet, or refused: see the record's reason)
+    POTENTIOMETERS = 1  # start-up homing from the potentiometers (the robot's way)
+    IDEAL = 2  # the in-segment emulation: encoders already count from joint zero
 
 
 class ServerState(IntEnum):
@@ -258,6 +267,20 @@ ESTOP_STATE_DTYPE = np.dtype([
     ("reason", f"S{ESTOP_REASON_BYTES}"),
 ], align=True)
 
+HOMING_REASON_BYTES = 256
+HOMING_DTYPE = np.dtype([
+    ("stamp_ns", "<i8"),  # CLOCK_MONOTONIC when the homing finished
+    ("homed", "u1"),  # 1: every actuated joint's encoders referenced to its potentiometer
+    ("source", "u1"),  # HomingSource
+    ("_pad", "u1", (6,)),
+    ("joint_rad", "<f8", (19,)),  # homed joint angle (seed order; NaN: toes, not homed)
+    ("sigma_steps", "<f8", (19,)),  # robust spread of the readings (ADC steps)
+    ("samples", "<i4", (19,)),  # readings averaged (outliers dropped)
+    ("rejected", "<i4", (19,)),  # outliers dropped
+    ("reason", f"S{HOMING_REASON_BYTES}"),  # why not homed (names the joint)
+], align=True)
+"""Start-up homing (:mod:`aaubot.platform.homing`), written once by the CAN server."""
+
 EMU_CONTROL_DTYPE = np.dtype([
     ("request", "<u8"),  # incremented per request
     ("kind", "u1"),  # DeviceKind to unplug
@@ -298,6 +321,7 @@ BLOCKS: tuple[BlockSpec, ...] = (
     BlockSpec("estop_request", ESTOP_REQUEST_DTYPE, ESTOP_SOURCES,
               "supervisor (0), controller (1)"),
     BlockSpec("estop_state", ESTOP_STATE_DTYPE, 1, "CAN server"),
+    BlockSpec("homing", HOMING_DTYPE, 1, "CAN server (start-up homing)"),
 )
 
 _TABLE_ENTRY = np.dtype([("name", "S16"), ("offset", "<u8"), ("record_size", "<u8"),

@@ -122,6 +122,9 @@ def _fts(args: argparse.Namespace) -> int:
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    from aaubot.calibrate.pots import register_pots  # `calibrate pots` (issue 16)
+
+    register_pots(groups)
     p = groups["calibrate"].add_parser(
         "fts", help="least-squares calibration of a six-axis FTS (seed eq. 3.8 + offset)",
         description="Fit wrench = C V + c0 to rig data (seed 3.6.4, App. H) and print the "

@@ -24,6 +24,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     register_core(groups)
     from aaubot.platform.emulate import register_emulate  # the stand-in robot
     register_emulate(groups)
+    from aaubot.platform.probe import register_probe  # first contact: scan, compare
+    register_probe(groups)
 
 
 def decode_subparsers(groups: dict[str, argparse._SubParsersAction]) \

@@ -30,8 +30,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["run_emulate", "write_private_json"]
 
 log = logging.getLogger(__name__)
@@ -51,6 +49,7 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
                 q0_deg: list[float] | None, powerup, seconds: float | None = None,
                 ready=None) -> int:
     """Run the stand-in robot until SIGTERM / SIGINT (or ``seconds``)."""
+
     from aaubot.platform.can.epos_emulator import node_transmitter
     from aaubot.platform.can.hub import CanHub
     from aaubot.platform.can.simbus import SimCanEndpoint
@@ -112,8 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     return cli_main(["platform", "emulate", *(sys.argv[1:] if argv is None else argv)])
 
 
-def parse_drift(items: list[str]) -> np.ndarray:
+def parse_drift(items: list[str]):
     """``["12=0.5", ...]`` (joint number = deg/s) -> 19 drift rates."""
+    import numpy as np
+
     from aaubot.errors import ConfigError
     from aaubot.robot.joints import ACTUATED, Joint
 
@@ -177,6 +178,8 @@ def register_emulate(groups) -> None:
 
 
 def _q0_of(args) -> list[float] | None:
+    import numpy as np
+
     from aaubot.errors import ConfigError
 
     if args.q0_deg is None and args.gait is None:

@@ -38,8 +38,8 @@ from aaubot.robotio.interface import (
     Wrench,
 )
 
-__all__ = ["ShmRobotIO", "open_platform", "snapshot_from_records", "FIRST_MOTOR_OF_JOINT",
-           "PlatformConfig", "CAN_TRANSPORTS"]
+__all__ = ["ShmRobotIO", "attach_platform", "open_platform", "snapshot_from_records",
+           "FIRST_MOTOR_OF_JOINT", "PlatformConfig", "CAN_TRANSPORTS"]
 
 CAN_TRANSPORTS = ("inprocess", "hub")
 
@@ -283,3 +283,29 @@ def open_platform(emulate: bool = True, config: PlatformConfig | None = None):
         handle.close()
         raise
     return io, handle
+
+
+def attach_platform(name: str, require_homed: bool = True, step_timeout_s: float = 5.0
+                    ) -> ShmRobotIO:
+    """Attach to a platform that is already up (``aaubot platform up`` on the robot or on a
+    stand-in's device file): its shared memory ``/dev/shm/aaubot-<name>``.  Refuses a
+    platform whose encoders are not homed (the segment's ``homing`` record), naming why."""
+    from aaubot.platform.shm.layout import HomingSource, ShmLayoutError
+
+    name = name.removeprefix("/dev/shm/").removeprefix("aaubot-")
+    try:
+        seg = Segment.attach(name)
+    except FileNotFoundError:
+        raise DeviceError(f"no platform {name!r} (no /dev/shm/aaubot-{name}): is "
+                          "`aaubot platform up` running?") from None
+    except ShmLayoutError as exc:
+        raise DeviceError(f"platform {name!r}: {exc}") from None
+    homing = seg.read("homing")
+    if require_homed and not homing["homed"]:
+        why = bytes(homing["reason"]).decode(errors="replace") or "homing not finished"
+        seg.close()
+        raise DeviceError(f"platform {name!r} is not homed ({why}): a walk starts only on "
+                          "a homed platform")
+    io = ShmRobotIO(seg, step_timeout_s=step_timeout_s)
+    io.homing_source = HomingSource(int(homing["source"]))
+    return io

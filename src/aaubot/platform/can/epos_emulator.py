@@ -79,6 +79,8 @@ EMULATED_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.PROFIL
 POSITION_MODES = frozenset({AmplifierMode.PROFILE_POSITION, AmplifierMode.POSITION})
 ABORT_VALUE_RANGE = 0x06090030
 ABORT_DEVICE_STATE = 0x08000022
+EMULATED_SOFTWARE_VERSION = 0x2024  # 0x2003.1 (firmware 15.11: software version 2024h)
+EMULATED_HARDWARE_VERSION = 0x6410  # 0x2003.2: EPOS 70/10 (firmware Table 86)
 HOMING_MODE = 6  # 0x6060 value of the homing mode (firmware 9.3)
 HOMING_ATTAINED = 1 << 12  # statusword bit 12 in homing mode (Table 13)
 POSITION_REFERENCED = 1 << 15  # statusword bit 15: referenced to the home position
@@ -476,6 +478,13 @@ class EposEmulator:
             (int(Obj.FOLLOWING_ERROR_ACTUAL), 0): lambda: max(-32768, min(32767, int(round(
                 self._following_error_qc)))),
             (int(Obj.ERROR_REGISTER), 0): lambda: self._error_register,
+            # identity (0x1018.2-4, left empty by the EDS) and versions (0x2003.1-2,
+            # firmware 14.35: hardware 0x641x = EPOS 70/10); the emulator's own values
+            (0x1018, 2): lambda: EMULATED_HARDWARE_VERSION,
+            (0x1018, 3): lambda: EMULATED_SOFTWARE_VERSION << 16,
+            (0x1018, 4): lambda: 0x00080000 + self.node_id,
+            (0x2003, 1): lambda: EMULATED_SOFTWARE_VERSION,
+            (0x2003, 2): lambda: EMULATED_HARDWARE_VERSION,
         }
 
     def _analog_input_1_mv(self) -> int:

@@ -35,7 +35,7 @@ def _walk(args: argparse.Namespace) -> int:
         pushes=[Push.parse(p) for p in args.push or []],
         assignments=assignments, out=args.out, backend=args.backend,
         emulate=args.emulate, video=not args.no_video, progress=not args.quiet,
-        seconds=args.seconds, live_port=args.live)
+        seconds=args.seconds, live_port=args.live, attach=args.attach)
     try:
         res = run_walk(opts)
     finally:
@@ -94,6 +94,10 @@ def register(groups: dict) -> None:
                         "hardware platform's shared-memory robot I/O")
     p.add_argument("--emulate", action="store_true",
                    help="with --backend platform: drivers talk to the device emulators")
+    p.add_argument("--attach", default=None, metavar="SHM_NAME",
+                   help="with --backend platform: walk on a platform that is already up "
+                        "(`aaubot platform up ...` prints its shared memory "
+                        "/dev/shm/aaubot-SHM_NAME); it must be homed")
     p.add_argument("--seconds", type=float_in(0.0, 1e6, lo_open=True), default=None,
                    help="stop after this much simulated time in s (default: the whole gait)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",

@@ -73,6 +73,7 @@ class WalkOptions:
     seconds: float | None = None  # run this long instead of the whole trajectory
     live_port: int | None = None  # serve the channels on ws://127.0.0.1:PORT (Foxglove)
     measure_bare_sim: bool = True  # time the bare simulator (0.5 s) for the summary; campaigns skip
+    attach: str | None = None  # --backend platform: a running platform's shm name (issue 16)
 
 
 @dataclass
@@ -206,7 +207,19 @@ def make_controller(strategy: str, tree: dict, q0: np.ndarray | None = None):
     raise ConfigError(f"--strategy {strategy!r}: choose B or A")
 
 
-def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
+def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False,
+               attach: str | None = None):
+    if attach is not None:  # a platform that is already up (issue 16): only its robot I/O
+        if backend != "platform" or emulate:
+            raise ConfigError("--attach needs --backend platform and no --emulate")
+        from aaubot.platform.robotio import attach_platform
+
+        io = attach_platform(attach, require_homed=True)
+        if abs(io.control_period_s - float(tree["control"]["loop"]["period_s"])) > 1e-12:
+            io.segment.close()
+            raise ConfigError(f"platform {attach!r} cycles at {io.control_period_s} s, the "
+                              f"walk at {tree['control']['loop']['period_s']} s")
+        return _PlatformRobot(io, None)
     if backend == "sim":
         from aaubot.sim.robot import VirtualRobot
 
@@ -260,7 +273,8 @@ class _PlatformRobot:
         try:
             self.io.close()
         finally:
-            self.handle.close()
+            if self.handle is not None:  # None: attached, the platform stays up
+                self.handle.close()
 
 
 def bare_sim_rtf(tree: dict, q0: np.ndarray, seconds: float = 0.5) -> float:
@@ -300,7 +314,7 @@ def _run_walk(opts: WalkOptions, tree: dict, gait_control: dict) -> WalkResult:
         print(f"aaubot walk: warning: the gait plan is infeasible: "
               f"{gait_scores.get('infeasible_because')}", file=sys.stderr)
     try:
-        robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
+        robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate, opts.attach)
     except ConfigError as exc:
         if gait_scores and gait_scores.get("feasible") is False:
             raise ConfigError(f"{exc} -- the {opts.gait!r} gait plan is infeasible "

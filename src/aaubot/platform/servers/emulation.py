@@ -219,15 +219,19 @@ class LockstepEmulation:
         self._commissioned: list[tuple | None] = [None] * N_MOTORS
 
     # ---- power-up imperfections (platform emulate) --------------------------------------
+    def _true_q(self) -> np.ndarray:
+        """The virtual robot's true joint angles (its qpos; ground_truth() costs ~20 ms)."""
+        return self.robot.data.qpos[self.robot.index.qpos]
+
     def _read_pot(self, joint_index: int) -> int:
-        q = self.robot.ground_truth().joint_position_rad[joint_index]
+        q = self._true_q()[joint_index]
         return self.powerup.code(joint_index, q, self.model_time_s)
 
     def _samples(self, snap: SensorSnapshot) -> list[MotorSample]:
         samples = motor_samples(snap)
         if self.powerup is None:
             return samples
-        q = self.robot.ground_truth().joint_position_rad
+        q = self._true_q()
         t = getattr(self, "model_time_s", 0.0)
         return [replace(s, position_qc=s.position_qc - int(self.encoder_origin_qc[k]),
                         potentiometer_code=self.powerup.code(m.joint.index,

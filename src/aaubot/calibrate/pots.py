@@ -34,9 +34,10 @@ from aaubot.errors import ConfigError
 __all__ = ["fit_potentiometer", "run_pot_calibration"]
 
 
-def fit_potentiometer(theta_deg, code) -> tuple[float, float, float]:
+def fit_potentiometer(theta_deg, code) -> tuple[float, float, float, float, float]:
     """Least squares code = z + theta / d: returns (zero_code z, deg_per_step d, residual
-    RMS in steps)."""
+    RMS in steps, standard error of z in steps, standard error of d in deg per step; the
+    errors from the residual and the design, first-order in d = 1 / slope)."""
     import numpy as np
 
     theta_deg = np.asarray(theta_deg, dtype=float)
@@ -46,7 +47,11 @@ def fit_potentiometer(theta_deg, code) -> tuple[float, float, float]:
     if not abs(k) > 1e-9:
         raise ConfigError("the sweep did not move the joint: no gain to fit")
     resid = code - a @ np.array([z, k])
-    return float(z), float(1.0 / k), float(np.sqrt(np.mean(resid ** 2)))
+    dof = max(1, len(code) - 2)
+    cov = np.linalg.inv(a.T @ a) * float(resid @ resid) / dof
+    se_z, se_k = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
+    return (float(z), float(1.0 / k), float(np.sqrt(np.mean(resid ** 2))), se_z,
+            se_k / float(k) ** 2)
 
 
 def run_pot_calibration(name: str, known_deg, config, sweep_deg: float = 3.0,
@@ -104,11 +109,12 @@ def run_pot_calibration(name: str, known_deg, config, sweep_deg: float = 3.0,
     joints = {}
     pots = {}
     for i, j in enumerate(ACTUATED):
-        z, d, rms = fit_potentiometer(theta[:, i], codes[:, i])
+        z, d, rms, se_z, se_d = fit_potentiometer(theta[:, i], codes[:, i])
         old = config.pot(j)
         pots[j] = PotCalibration(j, round(z, 4), round(d, 8))
         joints[str(int(j))] = {"name": j.joint_name, "zero_code": round(z, 4),
                                "deg_per_step": round(d, 8), "residual_rms_steps": round(rms, 3),
+                               "zero_code_se": round(se_z, 4), "deg_per_step_se": round(se_d, 8),
                                "previous_zero_code": old.zero_code,
                                "previous_deg_per_step": old.deg_per_step,
                                "swept_deg": round(float(np.ptp(theta[:, i])), 3)}

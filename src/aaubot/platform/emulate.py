@@ -47,7 +47,7 @@ def write_private_json(path: Path, doc: dict) -> None:
 
 def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s: float,
                 q0_deg: list[float] | None, powerup, seconds: float | None = None,
-                ready=None) -> int:
+                ready=None, sim_spec: str | None = None) -> int:
     """Run the stand-in robot until SIGTERM / SIGINT (or ``seconds``)."""
 
     from aaubot.platform.can.epos_emulator import node_transmitter
@@ -56,7 +56,7 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
     from aaubot.platform.servers.emulation import LockstepEmulation, build_robot
     from aaubot.robot.joints import TOES, Joint
 
-    robot = build_robot(seed, period_s, q0_deg)
+    robot = build_robot(seed, period_s, q0_deg, sim_spec)
     hub = CanHub(tuple(range(1, 6))).start()  # Table K.1: five buses
     buses = {n: SimCanEndpoint(sim, "epos", fifo=False, transmitter_of=node_transmitter,
                                queue_messages=False)
@@ -169,6 +169,10 @@ def register_emulate(groups) -> None:
     p.add_argument("--pot-drift", action="append", default=[], metavar="JOINT=DEG_PER_S",
                    help="drift of one joint's potentiometer, deg per s of model time "
                         "(repeatable; default none)")
+    p.add_argument("--sim-spec", default=None, metavar="FILE",
+                   help="the virtual robot (SimSpec JSON: SimConfig, description, floor "
+                        "friction, as a walk's --backend platform --emulate passes it); "
+                        "default: SimConfig(seed=--seed)")
     p.add_argument("--period", type=positive_float, default=0.004, metavar="S",
                    help="model time per SYNC, s (the platform's control period; default "
                         "0.004, seed 250 Hz)")
@@ -218,4 +222,4 @@ def _cmd_emulate(args) -> int:
 
     return run_emulate(Path(args.devices_file), None if args.truth_file is None else
                        Path(args.truth_file), args.seed, args.period, q0, model,
-                       args.seconds, ready)
+                       args.seconds, ready, args.sim_spec)

@@ -64,6 +64,10 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
                    help="on device arguments: how long a cycle waits for the amplifiers' "
                         "TxPDOs, s (default: the bus time of real amplifiers; the loopback "
                         "hub of `platform emulate` needs about 0.25)")
+    p.add_argument("--commissioning", type=Path, default=None, metavar="JSON",
+                   help="on device arguments: the amplifiers' SDO commissioning (0x60FB "
+                        "position, 0x60F9 velocity regulator, 0x6065 following-error window) "
+                        "as Commissioning JSON; default seed Table 7.1, V2, 2000 qc")
     p.add_argument("--lockstep", action="store_true",
                    help="on device arguments: cycle only when an attached controller has "
                         "sent the cycle's command (reproducible runs on a stand-in robot); "
@@ -151,7 +155,7 @@ def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
            can_transport: str = "hub", estop_at: float | None = None,
            live_port: int | None = None, mcap_path: Path | None = None, devices=None,
            robot_config: Path | None = None, read_window_s: float | None = None,
-           lockstep: bool = False, name: str | None = None) -> int:
+           lockstep: bool = False, name: str | None = None, commissioning=None) -> int:
     """``devices``: a :class:`~aaubot.platform.devices.DeviceArgs` (the hardware path);
     None: the in-segment emulation."""
     out = sys.stdout if out is None else out
@@ -159,21 +163,22 @@ def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
     try:
         return _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
                        estop_at, live_port, mcap_path, devices, robot_config, read_window_s,
-                       lockstep, name)
+                       lockstep, name, commissioning)
     finally:
         _restore_handlers(handlers)
 
 
 def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
             estop_at, live_port=None, mcap_path=None, devices=None, robot_config=None,
-            read_window_s=None, lockstep=False, name=None) -> int:
+            read_window_s=None, lockstep=False, name=None, commissioning=None) -> int:
     from aaubot.platform.robotio import PlatformConfig
     from aaubot.platform.servers.supervisor import Platform
     from aaubot.platform.shm.layout import DeviceKind
     from aaubot.robotio.interface import AmplifierMode
 
     config = PlatformConfig(name=name, mode=AmplifierMode[mode.upper()], lockstep=lockstep,
-                            mirror_port=mirror_port, seed=seed, can_transport=can_transport)
+                            mirror_port=mirror_port, seed=seed, can_transport=can_transport,
+                            commissioning=commissioning)
     stopped_by: str | None = None
     try:
         if devices is None:
@@ -349,8 +354,18 @@ def _cmd_up(args) -> int:
                           "x6, --imu PORT (or --devices-file F), or --emulate")
     if devices is not None and args.unplug:
         raise ConfigError("--unplug needs --emulate (fault injection inside the emulation)")
+    commissioning = None
+    if args.commissioning is not None:
+        from aaubot.platform.can.commissioning import Commissioning
+
+        try:
+            commissioning = Commissioning.from_json(args.commissioning.read_text(
+                encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigError(f"--commissioning {str(args.commissioning)!r}: "
+                              f"{exc.strerror or exc}") from None
     return run_up(args.seconds, args.mirror_port, args.mode, args.seed, args.unplug, args.json,
                   can_transport=args.can_transport, estop_at=args.estop_at,
                   live_port=args.live, mcap_path=args.mcap, devices=devices,
                   robot_config=args.robot_config, read_window_s=args.read_window,
-                  lockstep=args.lockstep)
+                  lockstep=args.lockstep, commissioning=commissioning)

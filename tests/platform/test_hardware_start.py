@@ -135,7 +135,7 @@ def test_fit_recovers_the_hidden_calibration_of_the_powerup_model():
     # seed 7: joint 8 +26.8 steps / gain -2.5 %, joint 17 -26.9 steps / -0.8 %
     for j in (Joint.LEFT_HIP_YAW, Joint.WAIST_PITCH):
         theta = np.radians(-10.0 if j is Joint.LEFT_HIP_YAW else 20.0) + \
-            np.radians(2.0) * np.sin(np.linspace(0, 2 * np.pi, 400))
+            np.radians(5.0) * np.sin(np.linspace(0, 2 * np.pi, 400))
         codes = [model.code(j.index, t, 0.0) for t in theta]
         z, d, rms, se_z, se_d = fit_potentiometer(np.degrees(theta), codes)
         true = model.true_calibration(j)

@@ -362,7 +362,10 @@ class Platform:
                 child.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 child.proc.kill()
-                child.proc.wait(2.0)
+                try:
+                    child.proc.wait(5.0)
+                except subprocess.TimeoutExpired:  # reported by its exit code (None)
+                    pass
         emu = self.segment.read("emulation")
         enabled = [device_name(DeviceKind.EPOS, k) for k in range(len(emu["drive_enabled"]))
                    if emu["drive_enabled"][k] and emu["node_present"][k]]

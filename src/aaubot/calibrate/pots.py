@@ -6,9 +6,13 @@ The guided procedure (docs/platform.md, "First time on the robot"):
    start the platform on it (``aaubot platform up ...``; its homing from the uncalibrated
    potentiometers only has to be plausible);
 2. ``aaubot calibrate pots --attach NAME --known-deg A,B,...`` (the pose, 19 angles, seed
-   order and signs) sweeps every actuated joint slowly around that pose in position mode,
-   theta_cmd(t) = theta_start + A sin(2 pi t / T) (``--sweep-deg`` A, ``--sweep-s`` T of
-   platform time), and records each cycle the encoder and the potentiometer (the raw
+   order and signs) sweeps every actuated joint slowly from that pose in position mode and
+   back, theta_cmd(t) = theta_start + s_j A (1 - cos(2 pi t / T)) / 2 with the pattern
+   s_j of :data:`SWEEP_PATTERN` (a squat and a sway that keep both feet flat: the robot may
+   stand; the knees move 2 A) (``--sweep-deg`` A,
+   ``--sweep-s`` T of platform time; zero speed at both ends, peak speed pi A / T: keep it
+   well inside the following-error window 0x6065), and records each cycle the encoder and
+   the potentiometer (the raw
    analog input, 0x207C.1) of the joint's first amplifier;
 3. the encoder is relative but exact through the gear: the joint angle of each sample is
    theta = known + (encoder - encoder at the start); least squares per joint of
@@ -31,7 +35,22 @@ from pathlib import Path
 
 from aaubot.errors import ConfigError
 
-__all__ = ["fit_potentiometer", "run_pot_calibration"]
+__all__ = ["SWEEP_PATTERN", "fit_potentiometer", "run_pot_calibration"]
+
+SWEEP_PATTERN = {
+    # both feet stay flat on the floor (a closed chain: independent leg sweeps would fight
+    # the ground and trip the following error): the pitch joints of each leg as a squat,
+    # ankle : knee : hip = 1 : -2 : 1 (their sum, the foot-to-pelvis pitch, unchanged;
+    # the left leg's pitch signs mirrored, Table 5.3), the roll joints as a sideways
+    # parallelogram (ankle +1, hip -1 on both legs), the hip yaws together (the pelvis
+    # turns over both feet); waist and arms free
+    2: 1.0, 5: -1.0, 10: -1.0, 13: 1.0,  # roll: right ankle, right hip, left hip, left ankle
+    3: 1.0, 4: -2.0, 6: 1.0,  # right ankle, knee, hip pitch
+    12: -1.0, 11: 2.0, 9: -1.0,  # left ankle, knee, hip pitch
+    7: 1.0, 8: 1.0,  # hip yaws
+    15: 1.0, 16: 1.0, 17: 1.0, 18: 1.0, 19: 1.0,  # waist yaw, roll, pitch; arms
+}
+"""Direction and relative amplitude of each joint's sweep (seed joint number)."""
 
 
 def fit_potentiometer(theta_deg, code) -> tuple[float, float, float, float, float]:
@@ -55,7 +74,7 @@ def fit_potentiometer(theta_deg, code) -> tuple[float, float, float, float, floa
 
 
 def run_pot_calibration(name: str, known_deg, config, sweep_deg: float = 3.0,
-                        sweep_s: float = 1.0, progress=None) -> dict:
+                        sweep_s: float = 2.0, progress=None) -> dict:
     """Sweep on the attached platform ``name``; returns the fit per joint and the new
     config (``"config"``: a :class:`~aaubot.platform.config.RobotConfig`)."""
     import numpy as np
@@ -70,12 +89,17 @@ def run_pot_calibration(name: str, known_deg, config, sweep_deg: float = 3.0,
     known = np.radians(np.asarray(known_deg, dtype=float))
     desc = default_description()
     amp = math.radians(sweep_deg)
+    pattern = np.zeros(19)
+    for jn, sj in SWEEP_PATTERN.items():
+        pattern[jn - 1] = sj
     for j in ACTUATED:
         spec = desc.joint(j)
-        if not spec.lower_rad <= known[j.index] - amp and known[j.index] + amp <= \
-                spec.upper_rad:
-            raise ConfigError(f"joint {int(j)} ({j.joint_name}): a sweep of +-{sweep_deg:g} "
-                              f"deg around {known_deg[j.index]:g} deg leaves Table 5.3 "
+        end = known[j.index] + pattern[j.index] * amp
+        if not (spec.lower_rad <= min(known[j.index], end)
+                and max(known[j.index], end) <= spec.upper_rad):
+            raise ConfigError(f"joint {int(j)} ({j.joint_name}): a sweep of "
+                              f"{pattern[j.index] * sweep_deg:+g} "
+                              f"deg from {known_deg[j.index]:g} deg leaves Table 5.3 "
                               f"[{math.degrees(spec.lower_rad):.1f}, "
                               f"{math.degrees(spec.upper_rad):.1f}] deg")
     io = attach_platform(name, require_homed=True)
@@ -97,7 +121,8 @@ def run_pot_calibration(name: str, known_deg, config, sweep_deg: float = 3.0,
             epos = io.segment.read("epos")
             theta[k] = np.degrees(known[idx] + snap.joint_position_rad[idx] - start[idx])
             codes[k] = epos["motor"]["pot_mv"][first] / ADC_MV_PER_STEP
-            target = start + amp * math.sin(2.0 * math.pi * (k + 1) / n)
+            target = start + pattern * amp * 0.5 * (1.0 - math.cos(2.0 * math.pi * (k + 1)
+                                                                   / n))
             io.write(CommandSet(mode, target[joint_of_motor], zeros, zeros))
             io.step()
             if progress is not None and k % max(1, n // 10) == 0:
@@ -136,9 +161,10 @@ def register_pots(groups) -> None:
                    help="the pose the robot is held in at the start: 19 joint angles, deg "
                         "(seed order and signs; the toes are ignored)")
     p.add_argument("--sweep-deg", type=float_in(0.2, 20.0), default=3.0, metavar="DEG",
-                   help="sweep amplitude around the known pose, deg (default 3)")
-    p.add_argument("--sweep-s", type=positive_float, default=1.0, metavar="S",
-                   help="sweep period, s of platform time (one sine; default 1)")
+                   help="sweep amplitude from the known pose, deg (default 3)")
+    p.add_argument("--sweep-s", type=positive_float, default=2.0, metavar="S",
+                   help="sweep duration, s of platform time (out and back; default 2: peak "
+                        "speed 4.7 deg/s at 3 deg)")
     p.add_argument("--robot-config", type=Path, default=None, metavar="TOML",
                    help="the configuration to start from (default: the checked-in robot.toml)")
     p.add_argument("--out", type=Path, default=None, metavar="TOML",
@@ -171,7 +197,7 @@ def _cmd_pots(args) -> int:
 
     if not args.json:
         print("calibrate pots: the robot must be in the known pose now; sweeping every joint "
-              f"+-{args.sweep_deg:g} deg over {args.sweep_s:g} s", flush=True)
+              f"+{args.sweep_deg:g} deg and back over {args.sweep_s:g} s", flush=True)
     result = run_pot_calibration(args.attach, np.array(known), config, args.sweep_deg,
                                  args.sweep_s, progress)
     Path(out).write_text(result.pop("config").to_toml(), encoding="utf-8")

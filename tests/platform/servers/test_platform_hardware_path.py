@@ -143,15 +143,28 @@ def test_probe_then_up_on_the_device_file_homes_and_the_drift_trips(tmp_path):
     assert stopped["amplifiers_enabled"] == 0
 
 
+def _walk_commissioning(tmp_path: Path) -> Path:
+    """The amplifier commissioning the walks' controllers are tuned for (their virtual
+    robot's: 0x60F9 = 400 / 10000, P3), as `platform up --commissioning` takes it."""
+    from aaubot.platform.can.commissioning import commissioning_from_amplifier
+    from aaubot.walk.config import build_tree, sim_config
+
+    sim, _ = sim_config(build_tree({}))
+    path = tmp_path / "commissioning.json"
+    path.write_text(commissioning_from_amplifier(sim.amplifier).to_json())
+    return path
+
+
 def test_calibrate_pots_recovers_the_hidden_offsets_and_homing_then_meets_the_truth(
         tmp_path):
     stand_in = StandIn(tmp_path, "--seed", "5", "--pot-noise", "0.5")
     out = tmp_path / "robot.toml"
+    comm = _walk_commissioning(tmp_path)
     try:
-        up = _up(stand_in.devices, "--lockstep")
+        up = _up(stand_in.devices, "--lockstep", "--commissioning", str(comm))
         name = _first_line(up)["name"]
         cal = subprocess.run(_cli("calibrate", "pots", "--attach", name, "--known-deg", POSE,
-                                  "--sweep-deg", "1", "--sweep-s", "0.5", "--out", str(out),
+                                  "--sweep-deg", "1.5", "--sweep-s", "0.6", "--out", str(out),
                                   "--json"), capture_output=True, text=True, timeout=300)
         assert cal.returncode == 0, cal.stderr
         result = json.loads(cal.stdout)
@@ -188,7 +201,6 @@ def test_a_walk_attached_to_the_platform_matches_the_emulate_walk(tmp_path):
     """`walk --backend platform --attach` on `platform up --lockstep` over the stand-in
     (the walk's virtual robot and amplifier commissioning; no hidden potentiometer
     errors) against `walk --backend platform --emulate`: same steps and figures."""
-    from aaubot.platform.can.commissioning import commissioning_from_amplifier
     from aaubot.platform.servers.simspec import SimSpec
     from aaubot.walk.config import build_tree, sim_config
 
@@ -196,8 +208,7 @@ def test_a_walk_attached_to_the_platform_matches_the_emulate_walk(tmp_path):
     sim, desc = sim_config(tree)
     spec = tmp_path / "sim.json"
     spec.write_text(SimSpec(sim, desc, float(tree["sim"]["floor_friction"])).to_json())
-    comm = tmp_path / "commissioning.json"
-    comm.write_text(commissioning_from_amplifier(sim.amplifier).to_json())
+    comm = _walk_commissioning(tmp_path)
     walk = ["walk", "--gait", "static-fast", "--steps", "2", "--seconds", "0.4", "--json",
             "--no-video", "--quiet", "--backend", "platform"]
     stand_in = StandIn(tmp_path, "--seed", "0", "--pot-offset-rms", "0", "--pot-gain-rms",

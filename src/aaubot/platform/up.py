@@ -238,8 +238,7 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
                     plat.emergency_stop(f"--estop-at {estop_at:g} s")
                 if now >= next_print:
                     status = plat.status()
-                    print(json.dumps(status) if as_json else _summary(status), file=out,
-                          flush=True)
+                    _emit(out, json.dumps(status) if as_json else _summary(status))
                     if status["safe_state"] and not faults:
                         faults.append(status["servers"].get("can", {}).get("message", ""))
                     next_print += 1.0
@@ -280,6 +279,13 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
               + (f"; emergency stop latency {final['estop_latency_cycles']} cycles"
                  if "estop_latency_cycles" in final else ""), file=out, flush=True)
     return 1 if final["shutdown"] == "fault" else 0
+
+
+def _emit(out, line: str) -> None:
+    """One line in one write: a SIGTERM (raised as :class:`_Stop` between two bytecodes)
+    cannot leave a status line without its newline for the final report to follow on."""
+    out.write(line + "\n")
+    out.flush()
 
 
 def _count(enabled) -> str:

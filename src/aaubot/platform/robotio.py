@@ -285,11 +285,12 @@ def open_platform(emulate: bool = True, config: PlatformConfig | None = None):
     return io, handle
 
 
-def attach_platform(name: str, require_homed: bool = True, step_timeout_s: float = 5.0
-                    ) -> ShmRobotIO:
+def attach_platform(name: str, require_homed: bool = True, step_timeout_s: float = 5.0,
+                    attach: bool = True):
     """Attach to a platform that is already up (``aaubot platform up`` on the robot or on a
     stand-in's device file): its shared memory ``/dev/shm/aaubot-<name>``.  Refuses a
-    platform whose encoders are not homed (the segment's ``homing`` record), naming why."""
+    platform whose encoders are not homed (the segment's ``homing`` record), naming why.
+    ``attach=False``: only the checks; returns the :class:`Segment` (close it)."""
     from aaubot.platform.shm.layout import HomingSource, ShmLayoutError
 
     name = name.removeprefix("/dev/shm/").removeprefix("aaubot-")
@@ -306,6 +307,8 @@ def attach_platform(name: str, require_homed: bool = True, step_timeout_s: float
         seg.close()
         raise DeviceError(f"platform {name!r} is not homed ({why}): a walk starts only on "
                           "a homed platform")
+    if not attach:
+        return seg
     io = ShmRobotIO(seg, step_timeout_s=step_timeout_s)
     io.homing_source = HomingSource(int(homing["source"]))
     return io

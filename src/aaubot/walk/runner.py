@@ -212,14 +212,7 @@ def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False,
     if attach is not None:  # a platform that is already up (issue 16): only its robot I/O
         if backend != "platform" or emulate:
             raise ConfigError("--attach needs --backend platform and no --emulate")
-        from aaubot.platform.robotio import attach_platform
-
-        io = attach_platform(attach, require_homed=True)
-        if abs(io.control_period_s - float(tree["control"]["loop"]["period_s"])) > 1e-12:
-            io.segment.close()
-            raise ConfigError(f"platform {attach!r} cycles at {io.control_period_s} s, the "
-                              f"walk at {tree['control']['loop']['period_s']} s")
-        return _PlatformRobot(io, None)
+        return _AttachedPlatform(attach, float(tree["control"]["loop"]["period_s"]))
     if backend == "sim":
         from aaubot.sim.robot import VirtualRobot
 
@@ -253,6 +246,43 @@ def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False,
     raise ConfigError(f"--backend {backend!r}: choose sim or platform")
 
 
+class _AttachedPlatform:
+    """A running platform's robot I/O, attached at the first read: a lockstep platform
+    starts cycling (and waiting for commands) when a controller attaches, so the walk
+    attaches once its controller is built.  The checks (homed, period) come first."""
+
+    def __init__(self, name: str, period_s: float):
+        from aaubot.platform.robotio import attach_platform
+
+        probe = attach_platform(name, require_homed=True, attach=False)
+        try:
+            if abs(probe.period_s - period_s) > 1e-12:
+                raise ConfigError(f"platform {name!r} cycles at {probe.period_s} s, the walk "
+                                  f"at {period_s} s")
+        finally:
+            probe.close()
+        self.name = name
+        self.control_period_s = period_s
+        self.io = None
+
+    def read(self):
+        if self.io is None:
+            from aaubot.platform.robotio import attach_platform
+
+            self.io = attach_platform(self.name, require_homed=True)
+        return self.io.read()
+
+    def write(self, command) -> None:
+        self.io.write(command)
+
+    def step(self) -> None:
+        self.io.step()
+
+    def close(self) -> None:  # the amplifiers off; the platform stays up
+        if self.io is not None:
+            self.io.close()
+
+
 class _PlatformRobot:
     """The platform's RobotIO with the process handle it owns (closed together)."""
 
@@ -273,8 +303,7 @@ class _PlatformRobot:
         try:
             self.io.close()
         finally:
-            if self.handle is not None:  # None: attached, the platform stays up
-                self.handle.close()
+            self.handle.close()
 
 
 def bare_sim_rtf(tree: dict, q0: np.ndarray, seconds: float = 0.5) -> float:

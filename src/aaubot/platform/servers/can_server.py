@@ -512,6 +512,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--home", action="store_true",
                    help="home the encoders from the potentiometers before enabling, and "
                         "watch encoder against potentiometer while running")
+    p.add_argument("--command-timeout-s", type=float, default=None, metavar="S",
+                   help="lockstep: how long a cycle waits for the attached controller's "
+                        "command before the safe state (default 5)")
     p.add_argument("--read-window-s", type=float, default=None, metavar="S",
                    help="how long a cycle waits for its TxPDOs (default: real amplifiers' "
                         "bus time; the loopback hub needs ~0.25 s)")
@@ -530,7 +533,9 @@ def main(argv: list[str] | None = None) -> int:
             from aaubot.platform.config import load_config
 
             robot_config = load_config(args.robot_config)
-        server = CanServer(seg, buses, commissioning=None if args.commissioning is None
+        config = CanServerConfig() if args.command_timeout_s is None else \
+            CanServerConfig(lockstep_command_timeout_s=args.command_timeout_s)
+        server = CanServer(seg, buses, config, commissioning=None if args.commissioning is None
                            else Commissioning.from_json(args.commissioning),
                            robot_config=robot_config, home=args.home,
                            read_window_s=args.read_window_s)

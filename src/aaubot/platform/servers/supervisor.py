@@ -56,7 +56,12 @@ from aaubot.platform.shm.layout import (
 )
 from aaubot.robotio.interface import AmplifierMode
 
-__all__ = ["Platform", "platform_status"]
+__all__ = ["LOCKSTEP_COMMAND_TIMEOUT_S", "Platform", "platform_status"]
+
+LOCKSTEP_COMMAND_TIMEOUT_S = 60.0
+"""``platform up --lockstep`` on device arguments: how long a cycle waits for the attached
+controller's command (a walk's first ticks load numba kernels and build its plan tables:
+more than the in-segment emulation's 5 s on a loaded 2-core machine)."""
 
 
 @dataclass
@@ -169,6 +174,8 @@ class Platform:
             args.append(f"--robot-config={robot_config_path}")
         if read_window_s is not None:
             args.append(f"--read-window-s={read_window_s:g}")
+        if config.lockstep:  # a stand-in: the controller's first ticks (JIT, planning) may
+            args.append(f"--command-timeout-s={LOCKSTEP_COMMAND_TIMEOUT_S:g}")  # be slow
         env = {TOKEN_ENV: hub_token} if hub_token else None
         self._spawn("CAN server", ServerRole.CAN, _python_module(
             "aaubot.platform.servers.can_server", *args), False, env_extra=env)

@@ -38,21 +38,28 @@ class StandIn:
     def __init__(self, tmp: Path, *extra: str):
         self.devices = tmp / "devices.json"
         self.truth_path = tmp / "truth.json"
-        self.proc = subprocess.Popen(
-            _cli("platform", "emulate", "--devices-file", str(self.devices), "--truth-file",
-                 str(self.truth_path), "--q0-deg", POSE, *extra),
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.out, self.err = tmp / "stand-in.out", tmp / "stand-in.err"
+        with open(self.out, "w") as out, open(self.err, "w") as err:  # files: no pipe stalls
+            self.proc = subprocess.Popen(
+                _cli("platform", "emulate", "--devices-file", str(self.devices),
+                     "--truth-file", str(self.truth_path), "--q0-deg", POSE, *extra),
+                stdout=out, stderr=err, text=True)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not self.devices.exists():
-            assert self.proc.poll() is None, self.proc.stderr.read()
+            assert self.proc.poll() is None, self.err.read_text()
             assert time.monotonic() < deadline, "stand-in did not come up"
             time.sleep(0.2)
         self.truth = json.loads(self.truth_path.read_text())
 
     def close(self) -> dict:
         self.proc.terminate()
-        out, _ = self.proc.communicate(timeout=30)
-        return json.loads(out.strip().splitlines()[-1])
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise AssertionError("the stand-in did not stop on SIGTERM: "
+                                 + self.err.read_text()[-2000:]) from None
+        return json.loads(self.out.read_text().strip().splitlines()[-1])
 
 
 def _up(devices: Path, *extra: str, seconds: float | None = None) -> subprocess.Popen:

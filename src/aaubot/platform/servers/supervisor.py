@@ -59,9 +59,12 @@ from aaubot.robotio.interface import AmplifierMode
 __all__ = ["LOCKSTEP_COMMAND_TIMEOUT_S", "Platform", "platform_status"]
 
 LOCKSTEP_COMMAND_TIMEOUT_S = 60.0
-"""``platform up --lockstep`` on device arguments: how long a cycle waits for the attached
-controller's command (a walk's first ticks load numba kernels and build its plan tables:
-more than the in-segment emulation's 5 s on a loaded 2-core machine)."""
+"""A lockstep platform (the in-segment emulation with the hub transport, ``platform up
+--lockstep`` on device arguments): how long a cycle waits for the attached controller's
+command before the safe state.  A walk attaches before its controller's first ticks, which
+load numba kernels and build plan tables: at load 12-15 on this 2-core machine that took
+more than the CAN server's default 5 s (`walk --backend platform --emulate` went to its
+safe state at cycle 1)."""
 
 
 @dataclass
@@ -272,8 +275,10 @@ class Platform:
             from aaubot.platform.can.hub import TOKEN_ENV
 
             # the hub's token reaches the CAN server in its environment (not argv)
+            timeout = [f"--command-timeout-s={LOCKSTEP_COMMAND_TIMEOUT_S:g}"] \
+                if config.lockstep else []
             self._spawn("CAN server", ServerRole.CAN, _python_module(
-                "aaubot.platform.servers.can_server", f"--shm={n}", commission,
+                "aaubot.platform.servers.can_server", f"--shm={n}", commission, *timeout,
                 *[f"--bus={b}=hub:127.0.0.1:{port}/{b}" for b in range(1, 6)]), False,
                 env_extra={TOKEN_ENV: str(paths["can_hub_token"])})
         elif transport == "inprocess":

@@ -187,3 +187,28 @@ def test_probe_and_up_refuse_missing_devices_with_one_line(capsys):
     assert main(["platform", "probe", "--json"]) == 2
     assert "no devices given" in capsys.readouterr().err
     assert ACTUATED  # the joints the probe reads
+
+
+def test_attach_refuses_an_unhomed_platform_naming_why():
+    """A walk starts only on a homed platform: the segment's homing record decides."""
+    import os
+
+    from aaubot.errors import DeviceError
+    from aaubot.platform.robotio import attach_platform
+    from aaubot.platform.shm.layout import HOMING_DTYPE, Segment
+
+    name = f"hwtest-{os.getpid()}"
+    seg = Segment.create(name, 0.004, replace=True)
+    try:
+        rec = np.zeros(1, HOMING_DTYPE)[0]
+        rec["reason"] = b"homing refused: joint 11 (left_knee_pitch): potentiometer at the rail"
+        seg.write("homing", rec)
+        with pytest.raises(DeviceError, match="not homed.*joint 11"):
+            attach_platform(name)
+        rec["homed"] = 1
+        seg.write("homing", rec)
+        checked = attach_platform(name, attach=False)  # the checks pass; nothing attached
+        assert checked.read("ring_head")["controller_pid"] == 0
+        checked.close()
+    finally:
+        seg.close()

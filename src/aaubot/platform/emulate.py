@@ -63,7 +63,6 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
              for n, sim in hub.system.buses.items()}
     emu = LockstepEmulation(buses, robot, None, serial=True, serial_lockstep=False,
                             powerup=powerup)
-    stop = threading.Event()
     try:
         q = robot.ground_truth().joint_position_rad
         devices = {"can": {str(n): f"aaubot-hub:127.0.0.1:{hub.port}/{n}" for n in range(1, 6)},
@@ -76,16 +75,18 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
         write_private_json(devices_file, devices)
         thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
         thread.start()
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, lambda *a: stop.set())
-            signal.signal(signal.SIGINT, lambda *a: stop.set())
+        stopping: list[int] = []  # the signal handler only appends: Event.set() there
+        if threading.current_thread() is threading.main_thread():  # can deadlock on the
+            signal.signal(signal.SIGTERM, lambda s, f: stopping.append(s))  # lock wait()
+            signal.signal(signal.SIGINT, lambda s, f: stopping.append(s))  # holds
+
         if ready is not None:
             ready(devices)
         t0 = time.monotonic()
-        while not stop.is_set() and thread.is_alive():
+        while not stopping and thread.is_alive():
             if seconds is not None and time.monotonic() - t0 >= seconds:
                 break
-            stop.wait(0.1)
+            time.sleep(0.1)
         enabled = [int(k) for k, e in emu.emulators.items() if e.enabled]
         print(json.dumps({"event": "stopped", "model_time_s": round(emu.model_time_s, 6),
                           "syncs": emu.syncs, "amplifiers_enabled": len(enabled)}),

@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import sys
 import threading
 import time
@@ -543,8 +542,9 @@ def main(argv: list[str] | None = None) -> int:
     except AaubotError as exc:
         print(f"can-server: error: {exc}", file=sys.stderr, flush=True)
         return 2
-    signal.signal(signal.SIGTERM, lambda *a: server.stop())
-    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    from aaubot.platform.servers.signals import on_stop_signals
+
+    on_stop_signals(server.stop)
     try:
         server.run()
     finally:

@@ -42,7 +42,6 @@ import json
 import logging
 import math
 import queue
-import signal
 import sys
 import threading
 import time
@@ -597,8 +596,9 @@ def main(argv: list[str] | None = None) -> int:
     emu_thread.start()
     server = None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *a: stop.set())
-    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    from aaubot.platform.servers.signals import on_stop_signals
+
+    on_stop_signals(stop.set)
     host_buses = {}
     code = 0
     try:

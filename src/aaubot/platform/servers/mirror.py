@@ -28,7 +28,6 @@ import argparse
 import json
 import logging
 import os
-import signal
 import socket
 import struct
 import sys
@@ -225,8 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     # the status record is written through a separate writable attachment (the mirror's
     # own record only; the data it serves comes from the read-only mapping)
     status = Segment.attach(args.shm)
-    signal.signal(signal.SIGTERM, lambda *a: server.stop())
-    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    from aaubot.platform.servers.signals import on_stop_signals
+
+    on_stop_signals(server.stop)
     t = server.start_thread()
     while t.is_alive():
         rec = np.zeros(1, SERVER_DTYPE)[0]

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import sys
 import threading
 import time
@@ -271,8 +270,9 @@ def _serve(server_factory, role: ServerRole, what: str, args) -> int:
         seg.write("servers", rec, role)
         print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
         return 2
-    signal.signal(signal.SIGTERM, lambda *a: server.stop())
-    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    from aaubot.platform.servers.signals import on_stop_signals
+
+    on_stop_signals(server.stop)
     server.status(ServerState.RUNNING)
     try:
         server.run()

@@ -73,6 +73,7 @@ class WalkOptions:
     seconds: float | None = None  # run this long instead of the whole trajectory
     live_port: int | None = None  # serve the channels on ws://127.0.0.1:PORT (Foxglove)
     measure_bare_sim: bool = True  # time the bare simulator (0.5 s) for the summary; campaigns skip
+    attach: str | None = None  # --backend platform: a running platform's shm name (issue 16)
 
 
 @dataclass
@@ -206,7 +207,12 @@ def make_controller(strategy: str, tree: dict, q0: np.ndarray | None = None):
     raise ConfigError(f"--strategy {strategy!r}: choose B or A")
 
 
-def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
+def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False,
+               attach: str | None = None):
+    if attach is not None:  # a platform that is already up (issue 16): only its robot I/O
+        if backend != "platform" or emulate:
+            raise ConfigError("--attach needs --backend platform and no --emulate")
+        return _AttachedPlatform(attach, float(tree["control"]["loop"]["period_s"]))
     if backend == "sim":
         from aaubot.sim.robot import VirtualRobot
 
@@ -238,6 +244,43 @@ def make_robot(backend: str, tree: dict, q0: np.ndarray, emulate: bool = False):
                               "--backend sim") from None
         return _PlatformRobot(io, handle)
     raise ConfigError(f"--backend {backend!r}: choose sim or platform")
+
+
+class _AttachedPlatform:
+    """A running platform's robot I/O, attached at the first read: a lockstep platform
+    starts cycling (and waiting for commands) when a controller attaches, so the walk
+    attaches once its controller is built.  The checks (homed, period) come first."""
+
+    def __init__(self, name: str, period_s: float):
+        from aaubot.platform.robotio import attach_platform
+
+        probe = attach_platform(name, require_homed=True, attach=False)
+        try:
+            if abs(probe.period_s - period_s) > 1e-12:
+                raise ConfigError(f"platform {name!r} cycles at {probe.period_s} s, the walk "
+                                  f"at {period_s} s")
+        finally:
+            probe.close()
+        self.name = name
+        self.control_period_s = period_s
+        self.io = None
+
+    def read(self):
+        if self.io is None:
+            from aaubot.platform.robotio import attach_platform
+
+            self.io = attach_platform(self.name, require_homed=True)
+        return self.io.read()
+
+    def write(self, command) -> None:
+        self.io.write(command)
+
+    def step(self) -> None:
+        self.io.step()
+
+    def close(self) -> None:  # the amplifiers off; the platform stays up
+        if self.io is not None:
+            self.io.close()
 
 
 class _PlatformRobot:
@@ -300,7 +343,7 @@ def _run_walk(opts: WalkOptions, tree: dict, gait_control: dict) -> WalkResult:
         print(f"aaubot walk: warning: the gait plan is infeasible: "
               f"{gait_scores.get('infeasible_because')}", file=sys.stderr)
     try:
-        robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate)
+        robot = make_robot(opts.backend, tree, reference.q_rad[0], opts.emulate, opts.attach)
     except ConfigError as exc:
         if gait_scores and gait_scores.get("feasible") is False:
             raise ConfigError(f"{exc} -- the {opts.gait!r} gait plan is infeasible "

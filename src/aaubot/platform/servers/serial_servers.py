@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import sys
 import threading
 import time
@@ -55,6 +54,8 @@ def serial_timers(segment: Segment) -> dict:
     2 s and the foot wrench takes the newest frames whatever their age.  An unplugged
     port is DISCONNECTED at once in every case."""
     flags = segment.read("flags")
+    if flags["lockstep"]:  # a stand-in robot on device arguments, too (`up --lockstep`)
+        return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
     if not flags["emulate"]:
         return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
     if flags["lockstep"]:
@@ -269,8 +270,9 @@ def _serve(server_factory, role: ServerRole, what: str, args) -> int:
         seg.write("servers", rec, role)
         print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
         return 2
-    signal.signal(signal.SIGTERM, lambda *a: server.stop())
-    signal.signal(signal.SIGINT, lambda *a: server.stop())
+    from aaubot.platform.servers.signals import on_stop_signals
+
+    on_stop_signals(server.stop)
     server.status(ServerState.RUNNING)
     try:
         server.run()

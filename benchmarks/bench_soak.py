@@ -114,25 +114,55 @@ def soak_platform(seconds: float, every_s: float, warmup: float) -> dict:
             "amplifiers_enabled_at_exit": final.get("amplifiers_enabled_at_exit")}
 
 
+def _watch_progress(stream, marks: dict) -> None:
+    """Times (s since ``marks['t0']``) of the walk's progress bar: its first output (the
+    control loop starts) and its last (the loop ends, within the bar's 1 s refresh)."""
+    while True:
+        chunk = stream.read1(4096) if hasattr(stream, "read1") else stream.read(4096)
+        if not chunk:
+            return
+        t = time.monotonic() - marks["t0"]
+        text = chunk.decode(errors="replace")
+        if "walk:" in text:
+            marks.setdefault("loop_start_s", t)
+            marks["loop_end_s"] = t
+
+
 def soak_walk(steps: int, every_s: float, warmup: float) -> dict:
+    """RSS over the control loop only: planning (the preview gait and strategy precompute
+    for all steps) before it and the summary after it allocate once by design; they are
+    reported but not counted as growth.  The warm-up is the first ``warmup`` of the loop."""
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "aaubot.cli", "walk", "--gait", "dynamic",
-                             "--steps", str(steps), "--no-video", "--json", "--quiet"],
-                            stdout=subprocess.PIPE, text=True)
+                             "--steps", str(steps), "--no-video", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     samples: list = []
+    marks: dict = {"t0": t0}
     stop = threading.Event()
     sampler = threading.Thread(target=_sample, args=(proc, every_s, samples, stop), daemon=True)
     sampler.start()
-    out, _ = proc.communicate()
+    watcher = threading.Thread(target=_watch_progress, args=(proc.stderr, marks), daemon=True)
+    watcher.start()
+    out = proc.stdout.read()
+    proc.wait()
+    watcher.join(5.0)
     stop.set()
     try:
         summary = json.loads(out)
     except ValueError:
         summary = {}
+    start, end = marks.get("loop_start_s"), marks.get("loop_end_s")
+    loop = [(t, kib) for t, kib in samples
+            if start is not None and end is not None and start <= t <= end]
+    loop = [(t - start, kib) for t, kib in loop]
     return {"run": f"walk --gait dynamic --steps {steps} --no-video", "exit_code":
             proc.returncode, "wall_s": round(time.monotonic() - t0, 1),
             "steps_completed": summary.get("steps_completed"), "fell": summary.get("fell"),
-            "real_time_factor": summary.get("real_time_factor"), "rss": _growth(samples, warmup)}
+            "real_time_factor": summary.get("real_time_factor"),
+            "loop_s": None if start is None or end is None else
+            [round(start, 1), round(end, 1)],
+            "rss_whole_run": _growth(samples, warmup),
+            "rss": _growth(loop, warmup)}
 
 
 def main() -> int:

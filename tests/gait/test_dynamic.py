@@ -109,3 +109,25 @@ def test_passive_toe_rests_on_the_floor_after_toe_off(preview_toe_off):
     assert np.abs(tip[deflected]).max() < 1e-9  # deflected only while the tip touches
     first_rest = int(np.argmin(deflected))
     assert first_rest > 0 and not deflected[first_rest:].any()  # then at rest for good
+
+
+def test_preview_default_evaluator_follows_the_limits_reading():
+    """The preview planner's default evaluator (IK, FK, limits) is cached; the cache must be
+    keyed on the active Table 5.3 reading (D10), or a process that switches `robot.limits`
+    plans with the first reading's description.  Before the key, the second call below got
+    the kinematic evaluator inside the literal block."""
+    from aaubot.gait.preview import _default_evaluator
+    from aaubot.robot.description import robot_description, use_limits
+    from aaubot.robot.joints import Joint
+
+    with use_limits("kinematic"):
+        kin = _default_evaluator()
+    with use_limits("literal"):
+        lit = _default_evaluator()
+    assert kin.desc is robot_description("kinematic")
+    assert lit.desc is robot_description("literal")
+    j = Joint.LEFT_HIP_PITCH.index  # joint 9: -81..+11 deg kinematic, -11..+81 literal
+    assert np.degrees(lit.upper[j]) == pytest.approx(81.0)
+    assert np.degrees(kin.upper[j]) == pytest.approx(11.0)
+    with use_limits("kinematic"):
+        assert _default_evaluator() is kin  # still cached per reading

@@ -267,11 +267,20 @@ def build_preview(params: GaitParameters, steps: int = 2, batch: dict | None = N
     return plan
 
 
-@lru_cache(maxsize=1)
 def _default_evaluator():
-    from aaubot.gait.evaluate import Evaluator
+    """The evaluator of the active Table 5.3 reading (``robot.limits``, D10): cached per
+    reading, so that a process that switches readings gets the one it asks for."""
+    from aaubot.robot.description import active_limits
 
-    return Evaluator()
+    return _evaluator_for(active_limits())
+
+
+@lru_cache(maxsize=2)
+def _evaluator_for(reading):
+    from aaubot.gait.evaluate import Evaluator
+    from aaubot.robot.description import robot_description
+
+    return Evaluator(robot_description(reading))
 
 
 __all__ = ["PreviewGains", "build_preview", "preview_gains", "preview_track"]

@@ -1,4 +1,4 @@
-"""Strategy A walking the dynamic gait (0.3 m/s, KA5-KA6): the inverse-dynamics
+"""Strategy A walking the dynamic gait (0.3 m/s, KA5-KA6, KA8): the inverse-dynamics
 feed-forward and the stiffer single-support designs the dynamic preset selects."""
 
 import pytest
@@ -6,25 +6,24 @@ import pytest
 
 @pytest.mark.slow
 def test_strategy_a_walks_two_dynamic_steps_without_a_fall():
-    """Two steps of the 0.3 m/s preview gait KA5/KA6 were designed on (`dynamic-0.3-literal`,
-    planned for the literal Table 5.3 hip rows, so run under them) with its controller
-    settings.  Before KA5/KA6 (static feed-forward, R x 1) this fell at 5.2 s with the swing
-    ankle 7 deg behind (joint RMS 2.4 deg); now the whole plan (5.8 s) must be walked.
-    Strategy A on the re-planned upright-pelvis `dynamic` preset tracks 2.1 deg RMS over two
-    steps and falls after 5 (docs/walking.md): an open gap of issue 11, not asserted here."""
+    """Two steps of the `dynamic` preset (0.3 m/s preview gait, upright pelvis, issue 11)
+    with its controller settings: KA5/KA6 and the soft support ankle of KA8.  With the
+    support ankle as stiff as the swing leg (`support_ankle_r_scale` 1) the stance foot's
+    CoP jumped between heel and toe tick by tick and the 10-step walk fell after 5 steps
+    (4.7 s), tracking 2.1 deg RMS over two steps; now the whole plan must be walked."""
     from aaubot.walk.runner import WalkOptions, run_walk
 
-    r = run_walk(WalkOptions(gait="dynamic-0.3-literal", steps=2, strategy="A", video=False,
-                             plots=False, mcap=False, progress=False,
-                             assignments={"robot.limits": "literal"}))
+    r = run_walk(WalkOptions(gait="dynamic", steps=2, strategy="A", video=False,
+                             plots=False, mcap=False, progress=False))
     s = r.summary
     assert not s["fell"]
     assert s["steps_completed"] == 2
-    # measured 0.44 deg RMS / 4.1 deg max; 1 deg is the seed's tracking goal, and well
-    # below the 2.4 deg RMS of the run that fell
+    assert not s["details"]["supervisor_trips"]
+    # 1 deg is the seed's tracking goal (10 steps: 0.54 deg RMS), well below the 2.1 deg
+    # RMS of the two steps without KA8
     assert s["joint_tracking_rms_deg"] < 1.0
-    # measured 0.93 (the ZMP sits on the sole edge at lift-off and touchdown); the fall
-    # before had 0.89 up to its fall
+    # the 10-step walk: 0.89 (the ZMP sits on the sole edge at lift-off and touchdown);
+    # the walk that fell: 0.77
     assert s["zmp_inside_support_fraction"] > 0.9
 
 

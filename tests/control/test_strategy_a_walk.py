@@ -19,11 +19,11 @@ def test_strategy_a_walks_two_dynamic_steps_without_a_fall():
     assert not s["fell"]
     assert s["steps_completed"] == 2
     assert not s["details"]["supervisor_trips"]
-    # 1 deg is the seed's tracking goal (10 steps: 0.54 deg RMS), well below the 2.1 deg
-    # RMS of the two steps without KA8
+    # measured 0.50 deg RMS / 3.6 deg max; 1 deg is the seed's tracking goal, well below
+    # the 2.1 deg RMS of the two steps without KA8
     assert s["joint_tracking_rms_deg"] < 1.0
-    # the 10-step walk: 0.89 (the ZMP sits on the sole edge at lift-off and touchdown);
-    # the walk that fell: 0.77
+    # measured 0.93 (the ZMP sits on the sole edge at lift-off and touchdown); the 10-step
+    # walk that fell without KA8: 0.77
     assert s["zmp_inside_support_fraction"] > 0.9
 
 

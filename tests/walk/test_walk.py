@@ -167,14 +167,16 @@ def test_robot_limits_reading_holds_for_the_whole_walk(monkeypatch):
 
 def test_preset_controller_settings_apply_before_set():
     """A gait preset's [control.<section>] tables are the walk's controller defaults
-    (dynamic: waist in the posture loops, K12; every walking gait: strategy A's flat-feet
-    double support, KA1); --set still wins; the standing tests keep the plain defaults."""
+    (dynamic: waist in the posture loops, K12, the ZMP PI off, K13, strategy A's KA5, KA6,
+    KA8; every walking gait: strategy A's flat-feet double support, KA1); --set still wins;
+    the standing tests keep the plain defaults."""
     from aaubot.walk.config import build_tree
     from aaubot.walk.runner import gait_preset_control
 
     pc = gait_preset_control("dynamic")
     assert pc == {"strategy_a.dsp_model": "flat_feet", "torso.enabled": False,
-                  "strategy_a.dynamic_feedforward": True, "strategy_a.ssp_r_scale": 0.3}
+                  "zmp_pi.enabled": False, "strategy_a.dynamic_feedforward": True,
+                  "strategy_a.ssp_r_scale": 0.3, "strategy_a.support_ankle_r_scale": 30.0}
     assert build_tree({}, pc)["control"]["torso"]["enabled"] is False
     assert build_tree({"control.torso.enabled": "true"}, pc)["control"]["torso"]["enabled"]
     assert build_tree({}, gait_preset_control("stand"))["control"]["strategy_a"][

@@ -75,7 +75,8 @@ def register(groups: dict) -> None:
                     "Exit code 1 when the robot falls.")
     p.add_argument("--gait", default="static",
                    help="static, dynamic, or any gait preset name / TOML path (default "
-                        "static); tests: stand, step-<joint>-<deg> (a step on one joint at 2 s), "
+                        "static); tests: stand, step-<joint>-<deg>[@<s>] (a step on one "
+                        "joint at 2 s, or at <s>), "
                         "sway-<deg> (both legs lean sideways, the ankle-roll step with both feet "
                         "down); run length --seconds (default 10 s)")
     p.add_argument("--steps", type=int_in(0, 10_000), default=4,

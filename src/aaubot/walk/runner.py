@@ -130,9 +130,9 @@ class WalkResult:
 
 
 def test_reference(gait: str, period: float, seconds: float) -> Trajectory | None:
-    """The standing tests as references: ``stand`` (zero pose), ``step-<joint>-<deg>`` (a
-    step on one joint at 2 s, seed Fig. 7.7 / B.4) and ``sway-<deg>`` (the ankle-roll step
-    with both legs leaning as a parallelogram); None for a gait name."""
+    """The standing tests as references: ``stand`` (zero pose), ``step-<joint>-<deg>[@<s>]``
+    (a step on one joint at 2 s or the given time, seed Fig. 7.7 / B.4) and ``sway-<deg>``
+    (the ankle-roll step with both legs leaning as a parallelogram); None for a gait name."""
     from aaubot.control.reference import standing, step_test, sway_step
 
     if gait == "stand":
@@ -145,11 +145,17 @@ def test_reference(gait: str, period: float, seconds: float) -> Trajectory | Non
         return sway_step(np.radians(deg), seconds, period_s=period)
     if gait.startswith("step-"):
         try:
-            _, joint, deg = gait.split("-", 2)
-            return step_test(int(joint), np.radians(float(deg)), seconds, period_s=period)
+            spec, _, at = gait.partition("@")
+            _, joint, deg = spec.split("-", 2)
+            t_step = 2.0 if not at else float(at)
+            if not (math.isfinite(t_step) and t_step >= 0.0):
+                raise ValueError
+            return step_test(int(joint), np.radians(float(deg)), seconds, t_step_s=t_step,
+                             period_s=period)
         except ValueError:
-            raise ConfigError(f"--gait {gait!r}: expected step-<joint number>-<degrees>, "
-                              "e.g. step-2-5") from None
+            raise ConfigError(f"--gait {gait!r}: expected step-<joint number>-<degrees>"
+                              "[@<step time, s >= 0>], e.g. step-2-5 or "
+                              "step-19-5@0.5") from None
     return None
 
 

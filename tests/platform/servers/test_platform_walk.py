@@ -179,15 +179,16 @@ def test_supervisor_hold_switches_modes_through_the_platform():
     """A following-error trip on the platform: the supervisor's hold (K7: masters to
     POSITION at the measured angles, second motors DISABLED) crosses the wire as a mode
     switch in one cycle (P1) and the robot holds as it does in process.  The trip is
-    provoked by a 30 qc velocity-cascade window while the left arm steps by 5 deg at 2 s
-    (`step-19-5`).  Same trip tick on both sides (the readings differ by < 1 qc, far less
-    than the error's growth per tick during the step), and after it every encoder within
-    the posture joints' quantisation bound of the mixed-mode test: the hold set-points are
-    the readings in whole quadcounts, so each run holds where it was at the trip: apart by
-    at most the mixed-mode bound (the torso joints' friction band included) + 1 qc."""
+    provoked by a 30 qc velocity-cascade window while the left arm steps by 5 deg at 0.5 s
+    (`step-19-5@0.5`; the seed's 2 s of standing first only add simulated time).  Same trip
+    tick on both sides (the readings differ by < 1 qc, far less than the error's growth per
+    tick during the step), and after it every encoder within the posture joints'
+    quantisation bound of the mixed-mode test: the hold set-points are the readings in
+    whole quadcounts, so each run holds where it was at the trip: apart by at most the
+    mixed-mode bound (the torso joints' friction band included) + 1 qc."""
     over = {"control.supervisor.velocity_mode_window_qc": "30"}
-    sim = _run("sim", "B", "step-19-5", 3.0, over)
-    plat = _run("platform", "B", "step-19-5", 3.0, over)
+    sim = _run("sim", "B", "step-19-5@0.5", 1.5, over)
+    plat = _run("platform", "B", "step-19-5@0.5", 1.5, over)
     assert len(sim["trips"]) == len(plat["trips"]) == 1
     ts, tp = sim["trips"][0], plat["trips"][0]
     assert ts.reason == tp.reason and ts.reason.name == "FOLLOWING_ERROR"

@@ -114,19 +114,25 @@ class Platform:
 
     # ---- start ---------------------------------------------------------------------------
     @classmethod
-    def start_emulated(cls, config) -> Platform:
-        """Start the emulated platform described by a
-        :class:`~aaubot.platform.robotio.PlatformConfig`."""
+    def _create(cls, config, emulate: bool) -> Platform:
+        """The platform's shared-memory segment with its start flags (enabled motors, mode,
+        emulated or on devices, lockstep), no process started yet."""
         name = config.name or f"p{os.getpid()}-{time.monotonic_ns() % 100000}"
         seg = Segment.create(name, config.period_s, replace=True)
         flags = np.zeros(1, FLAGS_DTYPE)[0]
         for m in config.enable:
             flags["enable"][int(m)] = 1
         flags["mode"] = int(AmplifierMode(config.mode))
-        flags["emulate"] = 1
+        flags["emulate"] = int(emulate)
         flags["lockstep"] = int(config.lockstep)
         seg.write("flags", flags)
-        plat = cls(name, seg)
+        return cls(name, seg)
+
+    @classmethod
+    def start_emulated(cls, config) -> Platform:
+        """Start the emulated platform described by a
+        :class:`~aaubot.platform.robotio.PlatformConfig`."""
+        plat = cls._create(config, emulate=True)
         try:
             plat._start_children(config)
         except BaseException:
@@ -144,16 +150,7 @@ class Platform:
         (``home``) with the robot configuration at ``robot_config_path`` (default: the
         checked-in one).  ``hub_token``: the loopback hub's token (environment of the CAN
         server only)."""
-        name = config.name or f"p{os.getpid()}-{time.monotonic_ns() % 100000}"
-        seg = Segment.create(name, config.period_s, replace=True)
-        flags = np.zeros(1, FLAGS_DTYPE)[0]
-        for m in config.enable:
-            flags["enable"][int(m)] = 1
-        flags["mode"] = int(AmplifierMode(config.mode))
-        flags["emulate"] = 0
-        flags["lockstep"] = int(config.lockstep)
-        seg.write("flags", flags)
-        plat = cls(name, seg)
+        plat = cls._create(config, emulate=False)
         try:
             plat._start_hardware_children(config, devices, robot_config_path, read_window_s,
                                           home, hub_token)

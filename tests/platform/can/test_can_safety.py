@@ -94,7 +94,11 @@ def test_silent_master_leaves_every_amplifier_disabled(bus1):
         assert e.state in (DriveState.FAULT, DriveState.SWITCH_ON_DISABLED)
         assert int(EmcyCode.CAN_LIFE_GUARD) in e.stats.emcy_sent
         assert e.stats.heartbeat_timeouts == 1
-    # the master hears the EMCYs (if it were alive, it would go safe): here it is
+    # the master hears the EMCYs (if it were alive, it would go safe): here it is, once its
+    # receive thread has read them (the last amplifier can disable before that happens)
+    deadline = time.monotonic() + 2.0
+    while not drv.safe and time.monotonic() < deadline:
+        time.sleep(0.005)
     assert drv.safe and any(f.code == int(EmcyCode.CAN_LIFE_GUARD) for f in drv.faults)
     drv.close()
 

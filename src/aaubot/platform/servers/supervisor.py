@@ -185,21 +185,7 @@ class Platform:
         # during the homing)
         self._wait_running(config.start_timeout_s)
         self.fts_paths, self.imu_path = list(devices.fts), devices.imu
-        if self.fts_paths:
-            self._spawn("RS485 server", ServerRole.RS485, _python_module(
-                "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
-                *[f"--fts={p}" for p in self.fts_paths]), False)
-        if self.imu_path:
-            self._spawn("IMU server", ServerRole.IMU, _python_module(
-                "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
-                f"--imu={self.imu_path}"), False)
-        if config.mirror_port is not None:
-            mirror = self._spawn("mirror", ServerRole.MIRROR, _python_module(
-                "aaubot.platform.servers.mirror", f"--shm={n}",
-                f"--port={config.mirror_port}"), True)
-            addr = self._read_first_line(mirror, config.start_timeout_s)
-            self.mirror_address = (addr["host"], int(addr["port"]))
-        self._wait_running(config.start_timeout_s)
+        self._start_serial_and_mirror(config, n)
 
     def homing(self) -> dict:
         """The segment's homing record as ``platform up`` reports it."""
@@ -287,12 +273,19 @@ class Platform:
         else:
             raise ConfigError(f"CAN transport {transport!r}: expected 'inprocess' or 'hub'")
         self.fts_paths, self.imu_path = paths["fts"], paths["imu"]
-        self._spawn("RS485 server", ServerRole.RS485, _python_module(
-            "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
-            *[f"--fts={p}" for p in self.fts_paths]), False)
-        self._spawn("IMU server", ServerRole.IMU, _python_module(
-            "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
-            f"--imu={self.imu_path}"), False)
+        self._start_serial_and_mirror(config, n)
+
+    def _start_serial_and_mirror(self, config, n: str) -> None:
+        """The RS485 (FTS) and IMU servers on their ports, the TCP mirror if asked, then
+        wait until every server runs (both start paths)."""
+        if self.fts_paths:
+            self._spawn("RS485 server", ServerRole.RS485, _python_module(
+                "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
+                *[f"--fts={p}" for p in self.fts_paths]), False)
+        if self.imu_path:
+            self._spawn("IMU server", ServerRole.IMU, _python_module(
+                "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
+                f"--imu={self.imu_path}"), False)
         if config.mirror_port is not None:
             mirror = self._spawn("mirror", ServerRole.MIRROR, _python_module(
                 "aaubot.platform.servers.mirror", f"--shm={n}",

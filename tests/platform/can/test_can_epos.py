@@ -46,7 +46,11 @@ def virtual_bus1(request):
 def test_driver_configures_by_sdo_on_virtual_bus(virtual_bus1):
     drv_bus, emus, _ = virtual_bus1
     plan = PdoPlan.preset("all", AmplifierMode.POSITION)
-    drv = EposDriver({1: drv_bus}, DriverConfig(plan=plan, max_following_error_qc=1234))
+    # 20 Hz: this test is about the SDO configuration; at 250 Hz a read window is 4 ms, which
+    # the virtual bus's notifier threads missed once on a loaded CI host (the TxPDOs came
+    # after the window and were rightly dropped).  The real-rate cycle is the self-test's.
+    drv = EposDriver({1: drv_bus}, DriverConfig(plan=plan, max_following_error_qc=1234,
+                                                 rate_hz=20.0))
     drv.configure()
     for e, m in zip(emus, BUS1, strict=True):
         assert e.nmt_state == "PRE-OPERATIONAL"

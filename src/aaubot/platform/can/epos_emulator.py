@@ -639,11 +639,13 @@ class EposEmulator:
         STOPPED node sends none, 11.3.5)."""
         if self.state == DriveState.FAULT and self._fault_code == code:
             return
-        self.state = DriveState.FAULT
         self._fault_code = code
         self._error_register |= ERROR_REGISTER_OF.get(code, 0x01)
-        if self.network is not None and self.nmt_state != "STOPPED":
+        sends = self.network is not None and self.nmt_state != "STOPPED"
+        if sends:  # counted before the state changes: whoever sees FAULT sees the EMCY count
             self.stats.emcy_sent.append(int(code))
+        self.state = DriveState.FAULT
+        if sends:
             data = struct.pack("<HB5x", int(code), self._error_register)
             self.network.send_message(COB_EMCY_BASE + self.node_id, data)
 

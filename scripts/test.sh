@@ -13,11 +13,25 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$root/scripts/bootstrap.sh"
 cd "$root"
 ruff check src tests benchmarks
+# Bytecode caches on: pytest's rewritten test modules and the compiled sources are reused
+# by the second phase and by every server process the platform tests start (an
+# environment with PYTHONDONTWRITEBYTECODE set re-rewrote them: ~5 s per collection here).
+unset PYTHONDONTWRITEBYTECODE
+# With no arguments, each phase collects only its own files: the second phase exactly
+# tests/realtime_files.txt, the first everything else.
+phase1=() phase2=()
+if [ $# -eq 0 ]; then
+    while read -r f; do
+        case "$f" in ''|'#'*) continue ;; esac
+        phase1+=("--ignore=tests/$f")
+        phase2+=("tests/$f")
+    done < tests/realtime_files.txt
+fi
 start=$(date +%s)
 rc1=0
-python -m pytest -n "${AAUBOT_TEST_WORKERS:-auto}" --dist loadfile -m "not realtime and not throughput" "$@" || rc1=$?
+python -m pytest -n "${AAUBOT_TEST_WORKERS:-auto}" --dist loadfile -m "not realtime and not throughput" ${phase1[@]+"${phase1[@]}"} "$@" || rc1=$?
 rc2=0
-python -m pytest -p no:xdist -m "realtime and not throughput" "$@" || rc2=$?
+python -m pytest -p no:xdist -m "realtime and not throughput" ${phase2[@]+"${phase2[@]}"} "$@" || rc2=$?
 echo "[test.sh] both phases: $(( $(date +%s) - start )) s (parallel phase rc $rc1, realtime phase rc $rc2)" >&2
 [ "$rc1" = 5 ] && rc1=0
 [ "$rc2" = 5 ] && rc2=0

@@ -9,8 +9,9 @@ watchdog firing within its window): run beside a simulation on the other core it
 the machine's load, not the code.  Lockstep tests (the simulator and the platform in
 lockstep, the walks) do not depend on the wall clock and stay in the parallel phase.
 
-The files below are ``realtime`` as a whole; a single test elsewhere can take
-``@pytest.mark.realtime`` itself.
+The files in ``realtime_files.txt`` are ``realtime`` as a whole, and only they: the second
+phase collects just those files, so a ``realtime`` mark on a test elsewhere is refused
+(it would run in neither phase).
 """
 
 from __future__ import annotations
@@ -21,20 +22,11 @@ import pytest
 
 _HERE = Path(__file__).parent
 
-#: test files whose every test depends on wall-clock deadlines (see the module docstring)
-REALTIME_FILES = (
-    "platform/can/test_can_epos.py",
-    "platform/can/test_can_hub.py",
-    "platform/can/test_can_safety.py",
-    "platform/serial/test_selftest_ext.py",
-    "platform/serial/test_serial_cli.py",
-    "platform/serial/test_serial_devices.py",
-    "platform/servers/test_platform_faults_mirror.py",
-    "platform/servers/test_platform_in_the_loop.py",
-    "platform/servers/test_platform_safety_e2e.py",
-    "platform/servers/test_platform_up_cli.py",
-    "platform/shm/test_shm_seqlock.py",
-)
+#: test files whose every test depends on wall-clock deadlines (see the module docstring),
+#: listed in ``realtime_files.txt`` (scripts/test.sh reads it too)
+REALTIME_FILES = tuple(
+    line.strip() for line in (_HERE / "realtime_files.txt").read_text().splitlines()
+    if line.strip() and not line.lstrip().startswith("#"))
 
 
 def pytest_collection_modifyitems(config, items):
@@ -46,3 +38,6 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if Path(item.fspath).resolve() in realtime:
             item.add_marker(pytest.mark.realtime)
+        elif item.get_closest_marker("realtime") is not None:
+            raise pytest.UsageError(f"{item.nodeid} is marked realtime outside "
+                                    "tests/realtime_files.txt: list its file there")

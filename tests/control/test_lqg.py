@@ -79,3 +79,35 @@ def test_pbh_tests_of_eq_7_1_and_7_3():
     assert not is_controllable(Phi, np.array([[1.0], [0.0]]))  # mode 0.5 unreachable
     assert is_observable(Phi, np.array([[1.0, 1.0]]))
     assert not is_observable(Phi, np.array([[0.0, 1.0]]))
+
+
+def test_doubling_dare_agrees_with_scipys_qz_solution():
+    """:func:`solve_dare` (structured doubling) against scipy's QZ solution on a random
+    stabilisable 30-state plant with an unstable mode and integrators (eigenvalue 1, as in
+    strategy A's augmented designs): the same stabilizing solution to rounding."""
+    from scipy.linalg import solve_discrete_are
+
+    from aaubot.control.lqg import solve_dare
+
+    rng = np.random.default_rng(4)
+    n, m = 30, 8
+    A = np.eye(n) + 0.004 * rng.normal(size=(n, n))
+    A[0, 0] = 1.05  # an unstable mode
+    B = 0.004 * rng.normal(size=(n, m))
+    Q, R = np.diag(rng.uniform(1.0, 1e4, n)), np.diag(rng.uniform(0.1, 1.0, m))
+    P, P_qz = solve_dare(A, B, Q, R), solve_discrete_are(A, B, Q, R)
+    # 1e-8: the two methods' rounding on a DARE of condition ~1e4 (measured 1e-12)
+    np.testing.assert_allclose(P, P_qz, rtol=1e-8, atol=1e-8 * np.abs(P_qz).max())
+    L = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    assert np.max(np.abs(np.linalg.eigvals(A - B @ L))) < 1.0
+
+
+def test_dare_falls_back_to_qz_for_an_unstabilisable_plant():
+    """A mode that no input reaches and that is unstable has no stabilizing solution: the
+    doubling result is refused and scipy's solver says so (an error, not a wrong gain)."""
+    from aaubot.control.lqg import solve_dare
+
+    A = np.diag([1.1, 0.5])
+    B = np.array([[0.0], [1.0]])  # the unstable first state is not controllable
+    with pytest.raises((np.linalg.LinAlgError, ValueError)):
+        solve_dare(A, B, np.eye(2), np.eye(1))

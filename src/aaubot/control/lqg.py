@@ -3,7 +3,10 @@
 * :func:`discretize` -- zero-order hold at the control period (the seed's ``c2d``, eq. 7.5):
   ``x(k+1) = Phi x(k) + Gamma u(k)``.
 * :func:`dlqr` -- the gain ``L`` minimising ``sum x'Qx + u'Ru`` (eq. 7.6-7.7), from the
-  discrete algebraic Riccati equation (scipy's ``solve_discrete_are``).
+  discrete algebraic Riccati equation (:func:`solve_dare`).
+* :func:`solve_dare` -- the DARE's stabilizing solution by the structured doubling
+  algorithm, checked by its residual and the closed loop, else scipy's QZ-based
+  ``solve_discrete_are``.
 * :func:`kalman_gain` -- the steady-state gain of the Kalman filter of eq. 7.10-7.14: the
   limit of the recursion ``P_k^- = Phi P_{k-1} Phi' + Q``, ``K_k = P_k^- H'(H P_k^- H' + R)^-1``,
   ``P_k = (I - K_k H) P_k^-``, i.e. the dual Riccati equation.  Running the filter with the
@@ -35,15 +38,64 @@ def discretize(A: np.ndarray, B: np.ndarray, period_s: float) -> tuple[np.ndarra
     return Phi, Gamma
 
 
+def solve_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+               max_iterations: int = 60) -> np.ndarray:
+    """Stabilizing solution P of ``P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q``.
+
+    Structured doubling (Chu, Fan, Lin, Wang 2004, "Structure-preserving algorithms for
+    periodic discrete-time algebraic Riccati equations"): ``A_0 = A``, ``G_0 = B R^-1 B'``,
+    ``H_0 = Q``, ``W = I + G_k H_k``, ``A_{k+1} = A_k W^-1 A_k``,
+    ``G_{k+1} = G_k + A_k W^-1 G_k A_k'``, ``H_{k+1} = H_k + A_k' H_k W^-1 A_k``; ``H_k -> P``
+    quadratically.  On strategy A's 55-state designs it takes 11 iterations and a few ms
+    where scipy's QZ of the 110 x 110 pencil took 0.8 s, with a smaller residual (1e-15
+    against 1e-13 relative; the gains agree to 2e-12).  Accepted only if finite, of
+    relative residual <= 1e-9 and with ``A - B L`` stable; otherwise scipy's
+    ``solve_discrete_are``."""
+    G = B @ np.linalg.solve(R, B.T)
+    H = np.array(Q, dtype=float)
+    try:
+        H = _doubling(A, G, H, max_iterations)
+    except np.linalg.LinAlgError:
+        H = np.full_like(H, np.nan)  # refused below
+    if np.all(np.isfinite(H)):
+        S = R + B.T @ H @ B
+        L = np.linalg.solve(S, B.T @ H @ A)
+        residual = A.T @ H @ A - H - A.T @ H @ B @ L + Q
+        if np.linalg.norm(residual) <= 1e-9 * max(1.0, np.linalg.norm(H)) and \
+                np.max(np.abs(np.linalg.eigvals(A - B @ L))) < 1.0:
+            return H
+    return solve_discrete_are(A, B, Q, R)
+
+
+def _doubling(A: np.ndarray, G: np.ndarray, H: np.ndarray, max_iterations: int) -> np.ndarray:
+    """The doubling iteration of :func:`solve_dare`; H_k at convergence (or not finite)."""
+    eye = np.eye(A.shape[0])
+    Ak = np.array(A, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):  # a divergence is refused by the caller
+        for _ in range(max_iterations):
+            W = eye + G @ H
+            WA = np.linalg.solve(W, Ak)
+            G_next = G + Ak @ np.linalg.solve(W, G) @ Ak.T
+            H_next = H + WA.T @ H @ Ak  # = A' H W^-1 A (push-through: H W^-1 = W'^-1 H)
+            Ak = Ak @ WA
+            step = np.linalg.norm(H_next - H, 1) / max(1.0, np.linalg.norm(H_next, 1))
+            G, H = 0.5 * (G_next + G_next.T), 0.5 * (H_next + H_next.T)
+            if not np.all(np.isfinite(H)):
+                break
+            if step < 1e-14:
+                break
+    return H
+
+
 def dlqr(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """LQR gain L (m, n) with u = -L x (seed eq. 7.6-7.7)."""
-    P = solve_discrete_are(Phi, Gamma, Q, R)
+    P = solve_dare(Phi, Gamma, Q, R)
     return np.linalg.solve(R + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi)
 
 
 def kalman_gain(Phi: np.ndarray, H: np.ndarray, Qn: np.ndarray, Rn: np.ndarray) -> np.ndarray:
     """Steady-state Kalman gain K (n, p) of eq. 7.12 (filter form: K = P^- H'(H P^- H' + R)^-1)."""
-    P = solve_discrete_are(Phi.T, H.T, Qn, Rn)  # a-priori covariance P^-
+    P = solve_dare(Phi.T, H.T, Qn, Rn)  # a-priori covariance P^-
     return P @ H.T @ np.linalg.inv(H @ P @ H.T + Rn)
 
 

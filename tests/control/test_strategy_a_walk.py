@@ -43,8 +43,9 @@ def test_strategy_a_walks_the_static_gaits_first_step_and_lands():
     s = r.summary
     assert not s["fell"]
     assert s["steps_completed"] == 1
-    # measured 0.272 deg RMS / 2.31 deg max (the faster steps track looser than `static`'s
-    # 0.077 / 0.59: docs/control.md has 0.33 / 2.3 over 4 steps); the run that fell had 1.69 / 35.6
+    # measured 0.240 deg RMS / 2.40 deg max (pelvis upright, issue 11; the tilted geometry
+    # 0.272 / 2.31, the faster steps tracking looser than `static-tilted`'s 0.077 / 0.59:
+    # docs/control.md has 0.33 / 2.3 over 4 steps); the run that fell had 1.69 / 35.6
     assert s["joint_tracking_rms_deg"] < 0.6
     assert s["joint_tracking_max_deg"] < 5.0
 

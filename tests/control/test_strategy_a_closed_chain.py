@@ -15,8 +15,9 @@ from aaubot.robot.joints import Joint
 
 @pytest.fixture(scope="module")
 def bent():
-    """A bent-knee double-support pose (both soles flat): the static gait's start pose
-    shape -- knees 36 deg, ankles and hips compensating, waist pitch 22 deg."""
+    """A bent-knee double-support pose (both soles flat): the tilted static gait's start
+    pose shape (`static-tilted`) -- knees 36 deg, ankles and hips compensating, waist
+    pitch 22 deg."""
     q = np.zeros(19)
     for j, v in ((Joint.RIGHT_ANKLE_PITCH, 14.1), (Joint.RIGHT_KNEE_PITCH, -36.0),
                  (Joint.RIGHT_HIP_PITCH, 4.4 + 17.5), (Joint.LEFT_HIP_PITCH, -4.4 - 17.5),

@@ -47,8 +47,17 @@ def write_private_json(path: Path, doc: dict) -> None:
 
 def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s: float,
                 q0_deg: list[float] | None, powerup, seconds: float | None = None,
-                ready=None, sim_spec: str | None = None) -> int:
-    """Run the stand-in robot until SIGTERM / SIGINT (or ``seconds``)."""
+                ready=None, sim_spec: str | None = None, report_file: Path | None = None,
+                control: bool = False) -> int:
+    """Run the stand-in robot until SIGTERM / SIGINT (or ``seconds``).
+
+    ``powerup``: a :class:`~aaubot.platform.servers.powerup.PowerUpModel`, or None for
+    encoders that count from joint zero and the virtual robot's own potentiometers (a
+    robot homed before; ``--ideal``).  ``control``: read commands on stdin, one a line
+    (``unplug KIND INDEX``: pull a device's cable; ``view``: answer one JSON line with the
+    devices' view, :meth:`LockstepEmulation.view`).  ``report_file``: the devices' view at
+    exit (amplifiers still enabled, heartbeat and quick-stop records), written after the
+    amplifiers had their time to hear the platform's last frames."""
 
     from aaubot.platform.can.epos_emulator import node_transmitter
     from aaubot.platform.can.hub import CanHub
@@ -61,8 +70,13 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
     buses = {n: SimCanEndpoint(sim, "epos", fifo=False, transmitter_of=node_transmitter,
                                queue_messages=False)
              for n, sim in hub.system.buses.items()}
-    emu = LockstepEmulation(buses, robot, None, serial=True, serial_lockstep=False,
-                            powerup=powerup)
+    emu = LockstepEmulation(buses, robot, serial=True, serial_lockstep=True, powerup=powerup)
+    out_lock = threading.Lock()
+
+    def say(doc: dict) -> None:
+        with out_lock:
+            print(json.dumps(doc), flush=True)
+
     try:
         q = robot.ground_truth().joint_position_rad
         devices = {"can": {str(n): f"aaubot-hub:127.0.0.1:{hub.port}/{n}" for n in range(1, 6)},
@@ -71,7 +85,8 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
         if truth_file is not None:
             write_private_json(truth_file, {
                 "joint_rad": [None if j in TOES else float(q[j.index]) for j in Joint],
-                "period_s": period_s, "powerup": powerup.describe()})
+                "period_s": period_s,
+                "powerup": None if powerup is None else powerup.describe()})
         write_private_json(devices_file, devices)
         thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
         thread.start()
@@ -79,18 +94,29 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
         if threading.current_thread() is threading.main_thread():  # can deadlock on the
             signal.signal(signal.SIGTERM, lambda s, f: stopping.append(s))  # lock wait()
             signal.signal(signal.SIGINT, lambda s, f: stopping.append(s))  # holds
-
+        if control:
+            threading.Thread(target=_control_loop, args=(emu, say), name="control",
+                             daemon=True).start()
         if ready is not None:
             ready(devices)
         t0 = time.monotonic()
         while not stopping and thread.is_alive():
             if seconds is not None and time.monotonic() - t0 >= seconds:
                 break
-            time.sleep(0.1)
-        enabled = [int(k) for k, e in emu.emulators.items() if e.enabled]
-        print(json.dumps({"event": "stopped", "model_time_s": round(emu.model_time_s, 6),
-                          "syncs": emu.syncs, "amplifiers_enabled": len(enabled)}),
-              flush=True)
+            time.sleep(0.02)
+        _await_disabled(emu)
+        emu.stop()
+        thread.join(2.0)
+        view = emu.view()
+        enabled = [k for k, (e, p) in enumerate(zip(view["drive_enabled"],
+                                                     view["node_present"], strict=True))
+                   if e and p]
+        if report_file is not None:
+            write_private_json(report_file, {**view, "amplifiers_enabled": enabled,
+                                             "syncs": emu.syncs,
+                                             "fault_log": emu.fault_log})
+        say({"event": "stopped", "model_time_s": round(emu.model_time_s, 6),
+             "syncs": emu.syncs, "amplifiers_enabled": len(enabled)})
         return 0
     finally:
         emu.stop()
@@ -103,6 +129,48 @@ def run_emulate(devices_file: Path, truth_file: Path | None, seed: int, period_s
                 os.unlink(path)
             except OSError:
                 pass
+
+
+def _await_disabled(emu) -> None:
+    """At the stop: the platform's last control words (disable) may still be on their way
+    through the hub, and a master that died leaves it to the heartbeat consumers: wait for
+    every present amplifier to be off, at most 1 s + the consumer time."""
+    from aaubot.platform.can.epos_driver import HEARTBEAT_CONSUMER_MS
+
+    deadline = time.monotonic() + 1.0 + HEARTBEAT_CONSUMER_MS / 1000.0
+    while time.monotonic() < deadline and any(
+            e.enabled for e in emu.emulators.values() if e.network is not None):
+        time.sleep(0.01)
+
+
+def _control_loop(emu, say) -> None:
+    """The stand-in's control channel (stdin, one command a line); every command is run in
+    the emulation's thread and answered with one JSON line."""
+    from aaubot.platform.shm.layout import DeviceKind
+
+    for line in sys.stdin:
+        words = line.split()
+        if not words:
+            continue
+        try:
+            if words[0] == "unplug" and len(words) == 3:
+                kind, index = DeviceKind[words[1].upper()], int(words[2])
+                count = {DeviceKind.EPOS: len(emu.emulators),
+                         DeviceKind.FTS: len(emu.fts_emulators), DeviceKind.IMU: 1}[kind]
+                if not 0 <= index < count:
+                    raise ValueError(f"{line.strip()} (index 0..{count - 1})")
+                emu.request(lambda e, k=kind, i=index: (
+                    e.unplug(k, i), say({"event": "unplugged", "kind": k.name.lower(),
+                                         "index": i})))
+            elif words[0] == "view" and len(words) == 1:
+                emu.request(lambda e: say({"event": "view", **e.view()}))
+            elif words[0] == "time" and len(words) == 1:  # cheap: no ground truth
+                emu.request(lambda e: say({"event": "time", "time_s": e.model_time_s,
+                                           "steps": e.steps, "syncs": e.syncs}))
+            else:
+                raise ValueError(line.strip())
+        except (KeyError, ValueError, IndexError) as exc:
+            say({"event": "error", "error": f"unknown command {exc}"})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -179,6 +247,17 @@ def register_emulate(groups) -> None:
                         "0.004, seed 250 Hz)")
     p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
                    help="stop after S s of wall time (default: until SIGTERM / Ctrl-C)")
+    p.add_argument("--ideal", action="store_true",
+                   help="no power-up imperfections: the encoders count from joint zero (as "
+                        "if homed before) and the potentiometers are the virtual robot's")
+    p.add_argument("--report-file", type=output_file, default=None, metavar="R",
+                   help="at exit, write the devices' view here (JSON: amplifiers_enabled "
+                        "(motor indices), heartbeat_disables, quick_stop_sync per amplifier, "
+                        "the ground truth)")
+    p.add_argument("--control", action="store_true",
+                   help="take commands on stdin, one a line: `unplug KIND INDEX` (KIND epos "
+                        "0..22, fts 0..5, imu 0), `view` (one JSON line with the devices' "
+                        "view and the ground truth), `time` (model time, steps, SYNCs)")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -212,9 +291,10 @@ def _q0_of(args) -> list[float] | None:
 def _cmd_emulate(args) -> int:
     from aaubot.platform.servers.powerup import PowerUpModel
 
-    model = PowerUpModel(seed=args.seed, zero_offset_steps_rms=args.pot_offset_rms,
-                         gain_error_rms=args.pot_gain_rms, noise_steps_rms=args.pot_noise,
-                         drift_deg_per_s=parse_drift(args.pot_drift))
+    model = None if args.ideal else PowerUpModel(
+        seed=args.seed, zero_offset_steps_rms=args.pot_offset_rms,
+        gain_error_rms=args.pot_gain_rms, noise_steps_rms=args.pot_noise,
+        drift_deg_per_s=parse_drift(args.pot_drift))
     q0 = _q0_of(args)
 
     def ready(devices: dict) -> None:
@@ -223,4 +303,6 @@ def _cmd_emulate(args) -> int:
 
     return run_emulate(Path(args.devices_file), None if args.truth_file is None else
                        Path(args.truth_file), args.seed, args.period, q0, model,
-                       args.seconds, ready, args.sim_spec)
+                       args.seconds, ready, args.sim_spec,
+                       None if args.report_file is None else Path(args.report_file),
+                       args.control)

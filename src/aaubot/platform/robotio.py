@@ -39,9 +39,7 @@ from aaubot.robotio.interface import (
 )
 
 __all__ = ["ShmRobotIO", "attach_platform", "open_platform", "snapshot_from_records",
-           "FIRST_MOTOR_OF_JOINT", "PlatformConfig", "CAN_TRANSPORTS"]
-
-CAN_TRANSPORTS = ("inprocess", "hub")
+           "FIRST_MOTOR_OF_JOINT", "PlatformConfig"]
 
 FIRST_MOTOR_OF_JOINT = np.full(N_JOINTS, -1)
 """Motor index whose encoder/potentiometer gives each joint's reading (unit 1, Table K.1);
@@ -242,41 +240,35 @@ class PlatformConfig:
     # bus budget starts from; commands set each motor's mode (P1)
     mode: AmplifierMode = AmplifierMode.POSITION
     plan: str = "seed"  # TxPDO plan preset
-    lockstep: bool = True  # emulation: the controller's command gates every cycle
+    lockstep: bool = True  # stand-in: the controller's command gates every cycle
     mirror_port: int | None = None  # TCP mirror on 127.0.0.1 (None: no mirror; 0: any)
-    seed: int = 0  # virtual robot noise seed
-    q0_deg: tuple[float, ...] | None = None  # initial pose (19 joint angles, deg)
+    seed: int = 0  # the stand-in's virtual robot noise seed
+    q0_deg: tuple[float, ...] | None = None  # the stand-in's initial pose (19 angles, deg)
     enable: tuple[Measurement, ...] = tuple(Measurement)
     start_timeout_s: float = 60.0
-    # emulation: "inprocess" = CAN server inside the emulation process on python-can
-    # virtual buses (M4); "hub" = CAN server in its own process on the loopback CAN hub
-    can_transport: str = "hub"
-    # the emulated robot (aaubot.platform.servers.simspec.SimSpec: the run's SimConfig,
+    # the stand-in's robot (aaubot.platform.servers.simspec.SimSpec: the run's SimConfig,
     # description, floor friction); None: SimConfig(period_s, seed)
     sim: object | None = None
     # the amplifiers' SDO commissioning (aaubot.platform.can.commissioning.Commissioning);
     # None: from ``sim``'s amplifier config if given, else seed Table 7.1 / V2 / 2000 qc
     commissioning: object | None = None
 
-    def __post_init__(self) -> None:
-        if self.can_transport not in CAN_TRANSPORTS:
-            raise ConfigError(f"can_transport {self.can_transport!r}: expected one of "
-                              f"{', '.join(CAN_TRANSPORTS)}")
-
 
 def open_platform(emulate: bool = True, config: PlatformConfig | None = None):
-    """Start the platform (emulated devices, drivers, servers) and return
-    ``(robot_io, handle)``: a :class:`ShmRobotIO` and the
-    :class:`~aaubot.platform.servers.supervisor.Platform` that owns the processes.
+    """Start the stand-in robot and the platform on its devices (the hardware path,
+    :class:`~aaubot.platform.standin.EmulatedPlatform`; its encoders count from joint zero
+    and are taken as homed, so a run compares with the in-process robot) and return
+    ``(robot_io, handle)``: a :class:`ShmRobotIO` and the handle that owns the processes.
     ``handle.close()`` (after ``robot_io.close()``) shuts everything down with the
-    amplifiers disabled and returns the shutdown report."""
+    amplifiers disabled and returns the shutdown report; ``handle.emulation()`` gives the
+    stand-in's view (ground truth, power stages)."""
     if not emulate:
         raise ConfigError("no robot hardware here: open_platform(emulate=True) only; on the "
                           "robot, start `aaubot platform up` with device paths and attach "
                           "with ShmRobotIO(Segment.attach(name))")
-    from aaubot.platform.servers.supervisor import Platform
+    from aaubot.platform.standin import EmulatedPlatform
 
-    handle = Platform.start_emulated(config or PlatformConfig())
+    handle = EmulatedPlatform.start(config or PlatformConfig(), ideal=True)
     try:
         io = ShmRobotIO(Segment.attach(handle.name))
     except BaseException:

@@ -4,9 +4,9 @@ On device arguments (``--can N=<interface>:<channel>`` x5, ``--fts PORT`` x6, ``
 or ``--devices-file F``) it starts the CAN server, the RS485 and IMU servers on them, homes
 the encoders from the potentiometers (``--robot-config``, default the checked-in
 robot.toml) and then runs as on the robot; the first JSON line gives ``homing`` (``homed``,
-``joint_rad``: 19 angles, null for the toes).  ``--emulate`` starts the emulated devices
-(one virtual robot behind them), the drivers, the sensor and actuator servers and, with
-``--mirror-port``, the TCP mirror; every second it prints each server's state and rate
+``joint_rad``: 19 angles, null for the toes).  ``--emulate`` starts the stand-in robot
+(``aaubot platform emulate`` as a process of its own) and then exactly that hardware path
+on its device file; with ``--mirror-port`` also the TCP mirror; every second it prints each server's state and rate
 and each device group's rate and watchdog health.  Ctrl-C, SIGTERM, SIGHUP or
 ``--seconds`` shut it down with the amplifiers disabled; ``--estop-at T`` triggers the
 emergency stop (quick stop of every amplifier, latched) T seconds in.  The final report
@@ -52,8 +52,9 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
         "up", help="start the platform (emulated devices, drivers, servers, mirror)",
         description=__doc__.split("\n\n")[1])
     p.add_argument("--emulate", action="store_true",
-                   help="emulated devices backed by the virtual robot, in this platform's "
-                        "shared memory (fault injection with --unplug)")
+                   help="start the stand-in robot (`aaubot platform emulate`: the virtual "
+                        "robot behind emulated devices, its own process) and run the platform "
+                        "on its device file; fault injection with --unplug")
     from aaubot.platform.devices import add_device_arguments
 
     add_device_arguments(p)
@@ -61,15 +62,15 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
                    help="robot configuration (wiring, signs, potentiometer calibration; "
                         "default: the checked-in robot.toml)")
     p.add_argument("--read-window", type=positive_float, default=None, metavar="S",
-                   help="on device arguments: how long a cycle waits for the amplifiers' "
-                        "TxPDOs, s (default: the bus time of real amplifiers; the loopback "
-                        "hub of `platform emulate` needs about 0.25)")
+                   help="how long a cycle waits for the amplifiers' TxPDOs, s (default: the "
+                        "bus time of real amplifiers; with --emulate 0.25, 2 with "
+                        "--lockstep: the loopback hub of `platform emulate` needs them)")
     p.add_argument("--commissioning", type=Path, default=None, metavar="JSON",
-                   help="on device arguments: the amplifiers' SDO commissioning (0x60FB "
+                   help="the amplifiers' SDO commissioning (0x60FB "
                         "position, 0x60F9 velocity regulator, 0x6065 following-error window) "
                         "as Commissioning JSON; default seed Table 7.1, V2, 2000 qc")
     p.add_argument("--lockstep", action="store_true",
-                   help="on device arguments: cycle only when an attached controller has "
+                   help="cycle only when an attached controller has "
                         "sent the cycle's command (reproducible runs on a stand-in robot); "
                         "the robot runs in real time (default)")
     p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
@@ -85,12 +86,10 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
                    help="command mode of every amplifier (Tables J.1-J.3). Default position")
     p.add_argument("--unplug", type=_unplug_arg, action="append", default=[],
                    metavar="KIND:INDEX@S",
-                   help="fault injection: pull a device's cable S seconds after start")
-    p.add_argument("--seed", type=seed_int, default=0, help="virtual robot noise seed")
-    p.add_argument("--can-transport", default="hub", choices=["inprocess", "hub"],
-                   help="inprocess: the CAN server runs inside the emulation process on "
-                        "python-can virtual buses; hub: the CAN server is its own process on "
-                        "the loopback CAN hub (127.0.0.1 TCP, bit-timed). Default hub")
+                   help="with --emulate, fault injection: the stand-in pulls a device's "
+                        "cable S seconds after start")
+    p.add_argument("--seed", type=seed_int, default=0,
+                   help="with --emulate: the stand-in's noise seed")
     p.add_argument("--live", type=port_number, nargs="?", const=8765, default=None,
                    metavar="PORT",
                    help="serve the platform's channels (encoders, currents, FTS, IMU, /tf of "
@@ -152,24 +151,25 @@ def _restore_handlers(old: dict) -> None:
 
 def run_up(seconds: float | None, mirror_port: int | None, mode: str, seed: int,
            unplug: list[tuple[str, int, float]], as_json: bool, out=None,
-           can_transport: str = "hub", estop_at: float | None = None,
+           estop_at: float | None = None,
            live_port: int | None = None, mcap_path: Path | None = None, devices=None,
            robot_config: Path | None = None, read_window_s: float | None = None,
            lockstep: bool = False, name: str | None = None, commissioning=None) -> int:
     """``devices``: a :class:`~aaubot.platform.devices.DeviceArgs` (the hardware path);
-    None: the in-segment emulation."""
+    None: the stand-in robot (:class:`~aaubot.platform.standin.EmulatedPlatform`), then the
+    same hardware path on its device file."""
     out = sys.stdout if out is None else out
     handlers = _install_stop_handlers()
     try:
-        return _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
-                       estop_at, live_port, mcap_path, devices, robot_config, read_window_s,
-                       lockstep, name, commissioning)
+        return _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, estop_at,
+                       live_port, mcap_path, devices, robot_config, read_window_s, lockstep,
+                       name, commissioning)
     finally:
         _restore_handlers(handlers)
 
 
-def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transport,
-            estop_at, live_port=None, mcap_path=None, devices=None, robot_config=None,
+def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, estop_at,
+            live_port=None, mcap_path=None, devices=None, robot_config=None,
             read_window_s=None, lockstep=False, name=None, commissioning=None) -> int:
     from aaubot.platform.robotio import PlatformConfig
     from aaubot.platform.servers.supervisor import Platform
@@ -177,17 +177,20 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
     from aaubot.robotio.interface import AmplifierMode
 
     config = PlatformConfig(name=name, mode=AmplifierMode[mode.upper()], lockstep=lockstep,
-                            mirror_port=mirror_port, seed=seed, can_transport=can_transport,
-                            commissioning=commissioning)
+                            mirror_port=mirror_port, seed=seed, commissioning=commissioning)
     stopped_by: str | None = None
     try:
-        if devices is None:
-            plat = Platform.start_emulated(config)
-        else:
-            if robot_config is not None:  # refuse a bad file before any process starts
-                from aaubot.platform.config import load_config
+        if robot_config is not None:  # refuse a bad file before any process starts
+            from aaubot.platform.config import load_config
 
-                load_config(robot_config)
+            load_config(robot_config)
+        if devices is None:
+            from aaubot.platform.standin import EmulatedPlatform
+
+            plat = EmulatedPlatform.start(config, robot_config_path=None if robot_config
+                                          is None else str(robot_config),
+                                          read_window_s=read_window_s)
+        else:
             plat = Platform.start_hardware(
                 devices, config, None if robot_config is None else str(robot_config),
                 read_window_s, hub_token=devices.hub_token)
@@ -266,8 +269,6 @@ def _run_up(seconds, mirror_port, mode, seed, unplug, as_json, out, can_transpor
                 report = plat.close()
         finally:
             _restore_handlers(ignored)
-    if devices is not None:  # only an emulation sees the power stages
-        report["amplifiers_enabled_at_exit"] = None
     final = final_report(report, faults, stopped_by, seconds, estop_at)
     final["homing"] = report.get("homing")
     if as_json:
@@ -359,7 +360,7 @@ def _cmd_up(args) -> int:
         raise ConfigError("no devices given: --can N=<interface>:<channel> x5, --fts PORT "
                           "x6, --imu PORT (or --devices-file F), or --emulate")
     if devices is not None and args.unplug:
-        raise ConfigError("--unplug needs --emulate (fault injection inside the emulation)")
+        raise ConfigError("--unplug needs --emulate (the stand-in robot pulls the cable)")
     commissioning = None
     if args.commissioning is not None:
         from aaubot.platform.can.commissioning import Commissioning
@@ -371,7 +372,7 @@ def _cmd_up(args) -> int:
             raise ConfigError(f"--commissioning {str(args.commissioning)!r}: "
                               f"{exc.strerror or exc}") from None
     return run_up(args.seconds, args.mirror_port, args.mode, args.seed, args.unplug, args.json,
-                  can_transport=args.can_transport, estop_at=args.estop_at,
+                  estop_at=args.estop_at,
                   live_port=args.live, mcap_path=args.mcap, devices=devices,
                   robot_config=args.robot_config, read_window_s=args.read_window,
                   lockstep=args.lockstep, commissioning=commissioning)

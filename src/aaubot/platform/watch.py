@@ -66,7 +66,14 @@ class PotWatch:
         code = np.asarray(pot_mv, dtype=float)[self.first] / ADC_MV_PER_STEP
         return (code - self.zero) * self.dps
 
-    def update(self, position_qc: np.ndarray, pot_mv: np.ndarray) -> WatchTrip | None:
+    def update(self, position_qc: np.ndarray, pot_mv: np.ndarray,
+               fresh: np.ndarray | None = None) -> WatchTrip | None:
+        """One cycle's readings (per motor); ``fresh``: per motor, whether this cycle's
+        TxPDOs arrived.  A cycle in which a joint's first motor sent nothing is left out
+        (its values are older ones, or the zeros before the first sample; a missing
+        amplifier is the watchdog's business)."""
+        if fresh is not None and not np.all(np.asarray(fresh, dtype=bool)[self.first]):
+            return None
         k = self.count % self.n
         self._pot[k] = self.pot_deg(pot_mv)
         self._enc[k] = np.asarray(position_qc, dtype=float)[self.first] / self.qc_per_deg

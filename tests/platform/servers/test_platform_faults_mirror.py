@@ -12,8 +12,8 @@ from aaubot.errors import AaubotError
 from aaubot.platform.robotio import PlatformConfig
 from aaubot.platform.servers.mirror import MirrorClient, MirrorServer
 from aaubot.platform.servers.serial_servers import main_fts, main_imu
-from aaubot.platform.servers.supervisor import Platform
 from aaubot.platform.shm.layout import DeviceKind, Segment, ServerRole
+from aaubot.platform.standin import EmulatedPlatform
 
 
 def _wait(predicate, timeout_s: float) -> bool:
@@ -30,11 +30,11 @@ def _wait(predicate, timeout_s: float) -> bool:
     (DeviceKind.EPOS, 16, "0x13"),  # motor index 16 = joint 19, node 0x13 (Table K.1)
 ])
 def test_unplugged_device_gives_watchdog_report_and_safe_state(kind, index, words):
-    plat = Platform.start_emulated(PlatformConfig(lockstep=False))
+    plat = EmulatedPlatform.start(PlatformConfig(lockstep=False))
     try:
         seg = plat.segment
         assert _wait(lambda: int(seg.read("cycle")["cycle"]) > 20, 20.0)
-        emu = seg.read("emulation")
+        emu = plat.emulation()  # the stand-in's view: the platform cannot see power stages
         assert emu["drive_enabled"].all()  # running: every amplifier enabled
         plat.unplug(kind, index)
         # the serial driver notices the closed pty at once, the EPOS watchdog after 5
@@ -48,8 +48,11 @@ def test_unplugged_device_gives_watchdog_report_and_safe_state(kind, index, word
         bad = [name for name, h in health.items() if h in ("failed", "disconnected")]
         assert any(words in name for name in bad), bad
         # safe state = every amplifier still on a bus disabled
-        assert _wait(lambda: not (seg.read("emulation")["drive_enabled"]
-                                  & seg.read("emulation")["node_present"]).any(), 5.0)
+        def all_off() -> bool:
+            view = plat.emulation()
+            return not (view["drive_enabled"] & view["node_present"]).any()
+
+        assert _wait(all_off, 5.0)
     finally:
         report = plat.close()
     assert report["amplifiers_enabled_at_exit"] == []

@@ -17,7 +17,7 @@ import pytest
 
 from aaubot.errors import ConfigError
 from aaubot.platform.can.units import POT_RAD_PER_STEP
-from aaubot.platform.robotio import CAN_TRANSPORTS, PlatformConfig, open_platform
+from aaubot.platform.robotio import PlatformConfig, open_platform
 from aaubot.robot.joints import Joint
 from aaubot.robotio.interface import AmplifierMode, CommandSet
 from aaubot.sim.robot import SimConfig, VirtualRobot, position_command
@@ -53,13 +53,12 @@ def reference():
     return _run(ref_robot, CYCLES), ref_robot.ground_truth()
 
 
-@pytest.fixture(scope="module", params=CAN_TRANSPORTS)
-def runs(request, reference):
-    """The same run through the platform, once per CAN transport: ``inprocess`` (CAN
-    server inside the emulation process, python-can virtual buses) and ``hub`` (CAN server
-    process on the loopback CAN hub over 127.0.0.1 TCP)."""
+@pytest.fixture(scope="module")
+def runs(reference):
+    """The same run through the platform: the stand-in robot (its own process, the loopback
+    CAN hub over 127.0.0.1 TCP, ptys) and the platform on its device file."""
     ref, ref_final = reference
-    io, handle = open_platform(True, PlatformConfig(seed=0, can_transport=request.param))
+    io, handle = open_platform(True, PlatformConfig(seed=0))
     try:
         # modes are per motor (P1), but J.2 carries position mode here: profile position
         # (0x607A) is not mapped, and the write names the motor
@@ -71,21 +70,18 @@ def runs(request, reference):
                                 bad.position_rad, bad.velocity_rad_s, bad.current_a))
         amps = []
         plat = _run(io, CYCLES, lambda k: amps.append(handle.segment.read("fts").copy()))
-        # the emulation publishes its ground truth just after the SYNC it answered: give
-        # it the moment it needs (the step count says when it is there)
+        # the stand-in's ground truth (its view): the step count says when it is there
         deadline = time.monotonic() + 2.0
-        while int(handle.segment.read("emulation")["steps"]) < CYCLES and \
+        while int((emulation := handle.emulation())["steps"]) < CYCLES and \
                 time.monotonic() < deadline:
             time.sleep(0.005)
-        emulation = handle.segment.read("emulation").copy()
         status = handle.status()
         # the controller's close() disables the amplifiers without a fault (M9)
         io.close()
         deadline = time.monotonic() + 5.0
-        while handle.segment.read("emulation")["drive_enabled"].any() and \
-                time.monotonic() < deadline:
+        while handle.emulation()["drive_enabled"].any() and time.monotonic() < deadline:
             time.sleep(0.01)
-        after_close = {"emulation": handle.segment.read("emulation").copy(),
+        after_close = {"emulation": handle.emulation(),
                        "cycle": handle.segment.read("cycle").copy(),
                        "status": handle.status()}
     finally:

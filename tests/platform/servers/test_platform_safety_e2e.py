@@ -77,7 +77,8 @@ def test_sigkill_of_the_can_server_leaves_no_amplifier_enabled(tmp_path):
     consumers notice the silent master and switch themselves off."""
     run = UpRun(tmp_path, "--seconds", "60")
     run.wait_running()
-    can = [pid for pid, cmd in _children(run.proc.pid).items() if "can_server" in cmd]
+    can = [pid for pid, cmd in _children(run.proc.pid).items()
+           if "aaubot.platform.servers.can_server" in cmd]  # (not the test's tmp path)
     assert len(can) == 1
     os.kill(can[0], signal.SIGKILL)
     final = run.finish()

@@ -65,11 +65,10 @@ def _run(backend: str, strategy: str, gait: str, seconds: float,
         if backend == "sim":
             base = robot.ground_truth().base_position_m
         else:
-            seg = robot.handle.segment
-            deadline = time.monotonic() + 5.0
-            while int(seg.read("emulation")["steps"]) < ticks and time.monotonic() < deadline:
+            deadline = time.monotonic() + 5.0  # the stand-in's view: its ground truth
+            while int((emu := robot.handle.emulation())["steps"]) < ticks and \
+                    time.monotonic() < deadline:
                 time.sleep(0.005)
-            emu = seg.read("emulation")
             assert int(emu["steps"]) == ticks  # one virtual-robot step per command
             base = emu["base_position_m"].copy()
     finally:

@@ -142,6 +142,14 @@ class LorenzAmplifierEmulator:
         """Frames of the current stream so far (its SOSM counter is this - 1, mod 256)."""
         return self._k
 
+    def unread_bytes(self) -> int:
+        """Bytes emitted that the driver has not read yet (still queued here or in the
+        pty); 0 when unplugged."""
+        pty = self._pty
+        if pty is None or pty.closed:
+            return 0
+        return len(self._tx) + pty.unread()
+
     def emit_until(self, t_s: float) -> int:
         """Lockstep: write every frame with sample time <= ``t_s`` (model time) that is not
         out yet; returns how many.  Nothing while not streaming, frozen or unplugged."""

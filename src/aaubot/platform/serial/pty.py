@@ -68,6 +68,21 @@ class PseudoTerminal:
                 return b""
             raise
 
+    def unread(self) -> int:
+        """Bytes written to the driver that it has not read yet (the slave's input queue);
+        0 when closed."""
+        if self.closed:
+            return 0
+        import fcntl
+        import struct
+        import termios
+
+        try:
+            buf = fcntl.ioctl(self.slave_fd, termios.FIONREAD, b"\0\0\0\0")
+        except OSError:
+            return 0
+        return struct.unpack("i", buf)[0]
+
     def close(self) -> None:
         """Unplug: close both descriptors; the driver's next read fails."""
         if self.closed:

@@ -95,6 +95,14 @@ class XsensEmulator:
         """Packets of the current measurement so far (counter of the last: this - 1)."""
         return self._n
 
+    def unread_bytes(self) -> int:
+        """Bytes emitted that the driver has not read yet (still queued here or in the
+        pty); 0 when unplugged."""
+        pty = self._pty
+        if pty is None or pty.closed:
+            return 0
+        return len(self._tx) + pty.unread()
+
     def emit_until(self, t_s: float) -> int:
         """Lockstep: write every packet with sample time <= ``t_s`` (model time) not out
         yet; returns how many.  Nothing outside measurement, frozen or unplugged."""

@@ -25,10 +25,11 @@ in every wait; the driver then sends "quick stop" on all five buses at once and 
 (``estop_state`` record, ``cycle.safe_state``).
 
 Real time: one cycle per period on the monotonic clock; the command deadline leaves the
-command frames their bus time (``driver.command_reserve_s``).  Lockstep (emulation with
-a controller attached): no clock; the actuator server waits until the controller's
-command for this cycle is in the ring, and the read window is wide (a slow emulation
-is not a lost sample).
+command frames their bus time (``driver.command_reserve_s``).  Lockstep (``--lockstep``, a
+stand-in robot with a controller attached): no clock; the actuator server waits until the
+controller's command for this cycle is in the ring, the read window is wide (a slow
+stand-in is not a lost sample), and a cycle is published once the serial servers have
+published twice after the amplifiers' answers (:meth:`CanServer._await_serial`).
 """
 
 from __future__ import annotations
@@ -80,6 +81,8 @@ _SEED_TO_CAN = {Measurement.ENCODER: CanMeasurement.POSITION,
                 Measurement.CURRENT: CanMeasurement.CURRENT,
                 Measurement.POTENTIOMETER: CanMeasurement.ABSOLUTE}
 RING_POLL_S = 50e-6  # seed 4.5.2: "sleeps for 50 us"
+SERIAL_CATCH_UP_S = 1.0
+"""Lockstep: how long a cycle waits for the serial servers' next two publications."""
 
 
 def plan_from_flags(flags: np.void) -> PdoPlan:
@@ -107,26 +110,31 @@ class CanServer:
 
     def __init__(self, segment: Segment, buses: dict[int, can.BusABC],
                  config: CanServerConfig | None = None, commissioning=None,
-                 robot_config=None, home: bool = False, read_window_s: float | None = None):
+                 robot_config=None, home: bool = False, read_window_s: float | None = None,
+                 encoders_homed: bool = False):
         """``robot_config``: a :class:`~aaubot.platform.config.RobotConfig` (potentiometer
         calibration of the published absolute angles, homing and watch settings);
         ``home``: home the encoders from the potentiometers at start-up and watch them
         while running (the robot; :mod:`aaubot.platform.homing`, :mod:`.watch`);
         ``read_window_s``: how long a cycle waits for its TxPDOs (default: the bus time of
-        real amplifiers; a slow transport such as the loopback hub needs more)."""
+        real amplifiers; a slow transport such as the loopback hub needs more);
+        ``encoders_homed``: without ``home``, take the amplifiers' position counters as
+        joint angles (homed before, the amplifiers not power-cycled since; a stand-in whose
+        encoders count from joint zero): the homing record says homed, source ideal."""
         self.segment = segment
         self.config = config or CanServerConfig()
         self.robot_config = robot_config
         self.home = home
+        self.encoders_homed = encoders_homed and not home
         self.homing = None
         self.pot_watch = None  # the encoder-potentiometer watch (homed platforms)
         self.watch_trip = None
         flags = segment.read("flags")
         self.lockstep = bool(flags["lockstep"])
-        # Emulated devices answer when the emulation gets to it, not within the bus time
-        # of real amplifiers: with them a cycle waits for its TxPDOs (wide read window)
-        # and the rate is what the emulation sustains, <= 1 / period (M6).
-        self.wide_window = self.lockstep or bool(flags["emulate"])
+        # A stand-in's devices answer when its emulation gets to it, not within the bus
+        # time of real amplifiers: with a given read window (or in lockstep) a cycle waits
+        # for its TxPDOs and the rate is what the stand-in sustains, <= 1 / period (M6).
+        self.wide_window = self.lockstep
         self.plan = plan_from_flags(flags)
         self.period_s = segment.period_s
         self.read_window_s = self.config.lockstep_read_window_s if self.lockstep else \
@@ -229,21 +237,21 @@ class CanServer:
         self.segment.write("homing", rec)
 
     def _write_homing_ideal(self) -> None:
-        """Without homing: the emulated encoders count from joint zero (the in-segment
-        emulation, ideal homing) -- homed; otherwise (real amplifiers) not homed."""
-        flags = self.segment.read("flags")
+        """Without homing: with ``encoders_homed`` the position counters are the joint
+        angles -- homed (source ideal); otherwise not homed."""
         q = np.full(19, np.nan)
-        if flags["emulate"]:
+        if self.encoders_homed:
             for m in self.driver.motors:
                 if m.unit == 1:
                     q[m.joint.index] = _UNITS[m.index].position_rad(
                         int(self.driver.position_qc[m.index]))
             self._write_homing(True, q, "", {})
         else:
-            self._write_homing(False, q, "not homed: the CAN server ran without --home", {})
+            self._write_homing(False, q, "not homed: the CAN server ran without --home "
+                                         "or --encoders-homed", {})
 
-    def _watch(self) -> None:
-        trip = self.pot_watch.update(self.driver.position_qc, self.driver.pot_mv)
+    def _watch(self, fresh: np.ndarray) -> None:
+        trip = self.pot_watch.update(self.driver.position_qc, self.driver.pot_mv, fresh)
         if trip is None or self.watch_trip is not None:
             return
         self.watch_trip = trip
@@ -393,9 +401,11 @@ class CanServer:
             max(0.0, d.read_deadline - d.clock())
         d.wait_samples(window)
         record = d.end_cycle()
+        if self.lockstep:
+            self._await_serial()
         self._publish(record)
         if self.pot_watch is not None and not d.safe and d.estop is None:
-            self._watch()
+            self._watch(record.fresh)
         problems = platform_problems(self.segment, (DeviceKind.FTS, DeviceKind.IMU))
         if problems and not d.safe:
             d.enter_safe_state(DriverFault(FaultReason.DEVICE_SILENT,
@@ -430,6 +440,25 @@ class CanServer:
         if d.safe or d.estop is not None:
             self._write_cycle(time.monotonic_ns())
         self._count_rate()
+
+    def _await_serial(self) -> None:
+        """Lockstep: before the cycle is published, every running serial server publishes
+        twice more, so what the FTS amplifiers and the IMU had sent when the amplifiers
+        answered the SYNC is in the snapshot of this cycle (a stand-in robot writes its
+        serial frames of the cycle before it answers; docs/platform.md)."""
+        pending = []
+        for role, block in ((ServerRole.RS485, "fts"), (ServerRole.IMU, "imu")):
+            st = self.segment.read("servers", role)
+            if int(st["pid"]) and int(st["state"]) == int(ServerState.RUNNING):
+                rec = self.segment.record(block)
+                seq = rec.sequence
+                pending.append((rec, (seq + 1) // 2 * 2 + 4))  # two whole writes from now
+        deadline = time.monotonic() + SERIAL_CATCH_UP_S
+        while pending and time.monotonic() < deadline:
+            pending = [(r, want) for r, want in pending if r.sequence < want]
+            if pending:
+                self.driver.heartbeat()
+                time.sleep(RING_POLL_S)
 
     def _count_rate(self) -> None:
         self._rate_n += 1
@@ -511,6 +540,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--home", action="store_true",
                    help="home the encoders from the potentiometers before enabling, and "
                         "watch encoder against potentiometer while running")
+    p.add_argument("--encoders-homed", action="store_true",
+                   help="without --home: the amplifiers' position counters already hold the "
+                        "joint angles (homed before, not power-cycled since)")
     p.add_argument("--command-timeout-s", type=float, default=None, metavar="S",
                    help="lockstep: how long a cycle waits for the attached controller's "
                         "command before the safe state (default 5)")
@@ -537,7 +569,8 @@ def main(argv: list[str] | None = None) -> int:
         server = CanServer(seg, buses, config, commissioning=None if args.commissioning is None
                            else Commissioning.from_json(args.commissioning),
                            robot_config=robot_config, home=args.home,
-                           read_window_s=args.read_window_s)
+                           read_window_s=args.read_window_s,
+                           encoders_homed=args.encoders_homed)
         server.start()
     except AaubotError as exc:
         print(f"can-server: error: {exc}", file=sys.stderr, flush=True)

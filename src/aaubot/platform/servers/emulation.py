@@ -30,19 +30,17 @@ virtual robot does not run on a clock; it advances one control period per SYNC c
   ``(t_{k-1}, t_k]`` (FTS 1250 S/s: 5 per 4 ms period; IMU 200 Hz: 0.8 per period, by
   simulated time), each carrying the newest virtual-robot reading at or before its sample
   time (zero-order hold of the 250 Hz readings).  In lockstep the SYNC is answered only
-  when the RS485 and IMU servers have published those frames into the shared memory
-  (bounded by :data:`SERIAL_WAIT_S`), so the controller's read of cycle k sees the FTS and
+  when the drivers have read those frames from their ports (bounded by
+  :data:`SERIAL_WAIT_S`; the CAN server of a lockstep platform then waits for the serial
+  servers' next publications), so the controller's read of cycle k sees the FTS and
   IMU values of cycle k: a platform run is reproducible frame for frame.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import math
 import queue
-import sys
 import threading
 import time
 from dataclasses import replace
@@ -55,25 +53,42 @@ from aaubot.platform.can.epos_emulator import AmplifierDemand, EposEmulator, Mot
 from aaubot.platform.can.od import COB_SYNC, EPOS_SAMPLE_PERIOD_S
 from aaubot.platform.can.units import joint_units, pot_code_of_angle
 from aaubot.platform.shm.layout import (
-    EMULATION_DTYPE,
     N_FTS_AMPLIFIERS,
     DeviceKind,
-    Segment,
-    ServerRole,
-    ServerState,
 )
+from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import AmplifierMode, CommandSet, SensorSnapshot
 
 __all__ = ["VirtualRobotMotor", "LockstepEmulation", "command_from_demands",
-           "motor_samples", "main", "SERIAL_WAIT_S"]
+           "motor_samples", "build_robot", "SERIAL_WAIT_S"]
+
+VIEW_DTYPE = np.dtype([  # what only the devices know (LockstepEmulation.view)
+    ("time_s", "<f8"),  # virtual robot time
+    ("steps", "<u8"),  # control periods stepped
+    ("joint_position_rad", "<f8", (N_JOINTS,)),  # ground truth
+    ("joint_velocity_rad_s", "<f8", (N_JOINTS,)),
+    ("base_position_m", "<f8", (3,)), ("base_quat_wxyz", "<f8", (4,)), ("com_m", "<f8", (3,)),
+    ("drive_enabled", "u1", (N_MOTORS,)),  # emulated EPOS power stage on
+    ("node_present", "u1", (N_MOTORS,)),  # emulated EPOS on its bus
+    ("fts_present", "u1", (N_FTS_AMPLIFIERS,)),
+    ("imu_present", "u1"), ("_pad", "u1", (7,)),
+    ("serial_frames", "<u8"),  # FTS frames + IMU packets emitted (lockstep: by model time)
+    ("serial_late", "<u8"),  # lockstep cycles whose serial frames were not published in time
+    ("quick_stop_sync", "<i8", (N_MOTORS,)),  # SYNCs the EPOS had seen at its first quick
+    # stop (-1: none)
+    ("heartbeat_disables", "<u4", (N_MOTORS,)),  # heartbeat timeouts that switched the
+    # EPOS's power stage off (a timeout after an orderly stop finds it off already)
+    ("drive_state", "<u2", (N_MOTORS,)),  # statusword state bits (DriveState)
+    ("nmt_state", "u1", (N_MOTORS,)),  # NMT state (0x04 stopped, 0x05 op., 0x7F pre-op.)
+    ("_pad2", "u1", (1,)),
+], align=True)
 
 log = logging.getLogger(__name__)
 _UNITS = [joint_units(m.joint) for m in MOTORS_BY_INDEX]
 SERIAL_WAIT_S = 1.0
-"""Lockstep: how long a cycle waits for the serial servers to publish its frames (a
-loaded machine needs a few ms; a dead server costs this once per cycle, counted in the
-``emulation`` record's ``serial_late``)."""
+"""Lockstep: how long a cycle waits for the serial drivers to read its frames (a loaded
+machine needs a few ms; a dead driver costs this once, counted in ``serial_late``)."""
 _TIME_EPS_S = 1e-9  # sample time vs snapshot time: float sums of periods
 HEARTBEAT_CHECK_S = 0.005
 """How often the emulated amplifiers' heartbeat consumers look at their timers."""
@@ -153,22 +168,18 @@ class LockstepEmulation:
     the six Lorenz and the Xsens emulators on ptys (their paths in :attr:`fts_paths`,
     :attr:`imu_path`)."""
 
-    def __init__(self, buses: dict[int, can.BusABC], robot, segment: Segment | None = None,
-                 serial: bool = True, serial_lockstep: bool | None = None,
-                 powerup=None):
+    def __init__(self, buses: dict[int, can.BusABC], robot, serial: bool = True,
+                 serial_lockstep: bool = True, powerup=None):
         """``powerup``: a :class:`~aaubot.platform.servers.powerup.PowerUpModel` (the
         stand-in robot of ``platform emulate``): encoders count from 0 at the initial pose,
         potentiometers with its offsets, gain errors, noise and drift; None: ideal homing
         (encoders from joint zero, the virtual robot's own potentiometers)."""
         self.robot = robot
         self.powerup = powerup
-        self.segment = segment
         self.period_s = robot.control_period_s
         self.snapshot = robot.read()  # t = 0: the reading of cycle 1
         # the virtual robot's readings by model time (the serial emulators' sources)
         self._history: list[tuple[float, SensorSnapshot]] = [(0.0, self.snapshot)]
-        if serial_lockstep is None:  # wait for the serial servers when the CAN server does
-            serial_lockstep = segment is not None and bool(segment.read("flags")["lockstep"])
         self.serial_lockstep = serial_lockstep
         self.serial_frames = 0
         self.serial_late = 0
@@ -213,7 +224,7 @@ class LockstepEmulation:
         if serial:
             self._start_serial()
         self._stop = threading.Event()
-        self._control_request = 0
+        self._requests: queue.Queue = queue.Queue()
         self.fault_log: list[str] = []
         self._commissioned: list[tuple | None] = [None] * N_MOTORS
 
@@ -278,58 +289,31 @@ class LockstepEmulation:
         return self._history[0][1]
 
     def _emit_serial(self) -> None:
-        """Write the serial frames due at the model time; in lockstep wait until the
-        RS485 and IMU servers have published the newest of them (its counter, with a
-        sample count that moved on; the FTS parser drops the frames it finds sync on)."""
+        """Write the serial frames due at the model time; with ``serial_lockstep`` wait until
+        the drivers have read them (each port's unread bytes 0) before the SYNC is
+        answered, on every port whose driver read the last cycle's frames (a driver that
+        keeps up: before a driver opens a port, its frames wait in the pty unread)."""
         t = self.model_time_s
-        wait = self.serial_lockstep and self.segment is not None
-        if wait:
-            fts = self.segment.read("fts")
-            imu = self.segment.read("imu")
-        expect = []
-        for j, emu in enumerate(self.fts_emulators):
-            n = emu.emit_until(t)
-            self.serial_frames += n
-            if n and wait:
-                expect.append(("fts", j, int(fts["amplifier"][j]["sequence"]) + 1,
-                               (emu.frames_emitted - 1) & 0xFF))
-        if self.imu_emulator is not None:
-            n = self.imu_emulator.emit_until(t)
-            self.serial_frames += n
-            if n and wait:
-                expect.append(("imu", 0, int(imu["sequence"]) + 1,
-                               (self.imu_emulator.packets_emitted - 1) & 0xFFFF))
-        if expect:
-            self._await_published(expect)
+        emus = [*self.fts_emulators, *([] if self.imu_emulator is None else
+                                       [self.imu_emulator])]
+        readers = [e for e in emus if e.unread_bytes() == 0] if self.serial_lockstep else []
+        for emu in emus:
+            self.serial_frames += emu.emit_until(t)
+        if readers:
+            self._await_read(readers)
 
-    def _await_published(self, expect: list[tuple[str, int, int, int]]) -> None:
+    def _await_read(self, emus: list) -> None:
         deadline = time.monotonic() + SERIAL_WAIT_S
-        seg = self.segment
         while True:
-            fts = seg.read("fts")
-            imu = seg.read("imu")
-            pending = []
-            for kind, j, sequence, counter in expect:
-                if kind == "fts":
-                    emu = self.fts_emulators[j]
-                    rec = fts["amplifier"][j]
-                    done = int(rec["sequence"]) >= sequence and int(rec["counter"]) == counter
-                else:
-                    emu = self.imu_emulator
-                    done = int(imu["sequence"]) >= sequence and \
-                        int(imu["packet_counter"]) == counter
-                if not done and emu.present:  # an unplugged device is not waited for
-                    pending.append((kind, j, sequence, counter))
+            pending = [e for e in emus if e.present and e.unread_bytes() > 0]
             if not pending:
                 return
             if time.monotonic() > deadline:
                 self.serial_late += 1
-                log.warning("emulation: serial frames of t = %.3f s not published within "
-                            "%g s: %s", self.model_time_s, SERIAL_WAIT_S,
-                            ", ".join(f"{k} {j}" for k, j, *_ in pending))
+                log.warning("emulation: serial frames of t = %.3f s not read within %g s "
+                            "(%d ports)", self.model_time_s, SERIAL_WAIT_S, len(pending))
                 return
-            expect = pending
-            time.sleep(100e-6)
+            time.sleep(50e-6)
 
     @property
     def fts_paths(self) -> list[str]:
@@ -402,7 +386,6 @@ class LockstepEmulation:
             self._pending_sync[number] = msg
             if len(self._pending_sync) == len(self.networks):
                 self._cycle()
-                self.publish()
             return True
         self.networks[number].notify(msg.arbitration_id, msg.data, self.model_time_s)
         return True
@@ -420,18 +403,13 @@ class LockstepEmulation:
         return tripped
 
     def run(self) -> None:
-        last_publish = 0.0
         last_check = 0.0
         while not self._stop.is_set():
             self.poll(HEARTBEAT_CHECK_S)
             now = time.monotonic()
             if now - last_check >= HEARTBEAT_CHECK_S:
                 last_check = now
-                if self.check_heartbeats():
-                    self.publish()
-            if now - last_publish > 0.1:
-                self.publish()
-                last_publish = now
+                self.check_heartbeats()
             self._serve_control()
 
     def stop(self) -> None:
@@ -452,20 +430,27 @@ class LockstepEmulation:
         self.fault_log.append(f"unplugged {what}")
         log.warning("emulation: unplugged %s", what)
 
+    def request(self, fn) -> None:
+        """Run ``fn(self)`` in the emulation's own thread, between two frames (the stand-in's
+        control channel: unplug, view)."""
+        self._requests.put(fn)
+
     def _serve_control(self) -> None:
-        if self.segment is None:
-            return
-        req = self.segment.read("emu_control")
-        if int(req["request"]) > self._control_request:
-            self._control_request = int(req["request"])
-            self.unplug(DeviceKind(int(req["kind"])), int(req["index"]))
+        while not self._requests.empty():
+            self._requests.get_nowait()(self)
 
     # ---- state for the supervisor and the tests -----------------------------------------
-    def publish(self) -> None:
-        if self.segment is None:
-            return
+    def view(self) -> dict:
+        """The emulator's view (what only the devices know: ground truth, power stages,
+        quick stops, heartbeat timeouts), the fields of the ``emulation`` record as JSON
+        types."""
+        rec = self._record()
+        return {name: (rec[name].tolist() if rec[name].shape else rec[name].item())
+                for name in VIEW_DTYPE.names if not name.startswith("_")}
+
+    def _record(self) -> np.void:
         gt = self.robot.ground_truth()
-        rec = np.zeros(1, EMULATION_DTYPE)[0]
+        rec = np.zeros(1, VIEW_DTYPE)[0]
         rec["time_s"] = gt.time_s
         rec["steps"] = self.steps
         rec["joint_position_rad"] = gt.joint_position_rad
@@ -487,15 +472,7 @@ class LockstepEmulation:
         rec["imu_present"] = self.imu_emulator is not None and self.imu_emulator.present
         rec["serial_frames"] = self.serial_frames
         rec["serial_late"] = self.serial_late
-        self.segment.write("emulation", rec)
-        status = np.zeros(1, self.segment.record("servers").dtype)[0]
-        status["pid"] = _pid()
-        status["heartbeat_ns"] = time.monotonic_ns()
-        status["loops"] = self.syncs
-        status["state"] = int(ServerState.RUNNING)
-        status["message"] = (self.fault_log[-1] if self.fault_log else
-                             f"t = {gt.time_s:.3f} s").encode()[:159]
-        self.segment.write("servers", status, ServerRole.EMULATION)
+        return rec
 
     def close(self) -> None:
         self.stop()
@@ -513,14 +490,6 @@ class LockstepEmulation:
 _NMT_CODES = {"INITIALISING": 0x00, "STOPPED": 0x04, "OPERATIONAL": 0x05,
               "PRE-OPERATIONAL": 0x7F}
 
-
-def _pid() -> int:
-    import os
-
-    return os.getpid()
-
-
-# ---- the emulation process ---------------------------------------------------------------
 
 def build_robot(seed: int, period_s: float, q0_deg: list[float] | None,
                 spec_path: str | None = None):
@@ -541,109 +510,3 @@ def build_robot(seed: int, period_s: float, q0_deg: list[float] | None,
         raise ConfigError(f"simulator period {spec.config.control_period_s} s differs from "
                           f"the platform's {period_s} s")
     return spec.build_robot(q0)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m aaubot.platform.servers.emulation --shm NAME --bus 1=... ...``:
-    prints one JSON line with the pty paths when ready, then runs until SIGTERM."""
-    from aaubot.platform.servers.canbus import open_can_bus, parse_bus_specs
-
-    p = argparse.ArgumentParser(prog="aaubot-emulation", description=__doc__.split("\n")[0])
-    p.add_argument("--shm", required=True, help="platform shared-memory name")
-    p.add_argument("--bus", action="append", default=[], metavar="N=IFACE:CHANNEL",
-                   help="the emulator side of CAN bus N (1..5)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sim-spec", default=None, metavar="FILE",
-                   help="the virtual robot's SimSpec JSON (SimConfig, description, floor "
-                        "friction); default: SimConfig(seed=--seed)")
-    p.add_argument("--q0-deg", default=None, help="initial pose, 19 comma-separated deg")
-    p.add_argument("--no-serial", action="store_true")
-    p.add_argument("--can-server", action="store_true",
-                   help="also run the CAN server here, on python-can virtual buses sharing "
-                        "the --bus channels (--can-transport inprocess, M4)")
-    p.add_argument("--commissioning", default=None, metavar="JSON",
-                   help="with --can-server: the amplifiers' SDO commissioning (0x60FB, "
-                        "0x60F9, 0x6065) as Commissioning JSON")
-    p.add_argument("--can-hub", action="store_true",
-                   help="host the five buses as a loopback CAN hub on 127.0.0.1 (bit-timed, "
-                        "aaubot.platform.can.hub) for a CAN server in another process; "
-                        "the first line gives its port (--can-transport hub)")
-    args = p.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="emulation: %(message)s")
-    seg = Segment.attach(args.shm)
-    specs = parse_bus_specs(args.bus)
-    hub = None
-    if args.can_hub:
-        from aaubot.platform.can.epos_emulator import node_transmitter
-        from aaubot.platform.can.hub import CanHub
-        from aaubot.platform.can.simbus import SimCanEndpoint
-
-        hub = CanHub(tuple(range(1, 6))).start()  # Table K.1: five buses
-        # the amplifiers' side: each node arbitrates with its own transmit queue
-        buses = {n: SimCanEndpoint(sim, "epos", fifo=False, transmitter_of=node_transmitter,
-                                   queue_messages=False)
-                 for n, sim in hub.system.buses.items()}
-    else:
-        buses = {n: open_can_bus(s) for n, s in specs.items()}
-    q0 = None if args.q0_deg is None else [float(v) for v in args.q0_deg.split(",")]
-    emu = LockstepEmulation(buses, build_robot(args.seed, seg.period_s, q0, args.sim_spec),
-                            seg, serial=not args.no_serial)
-    emu.publish()
-    print(json.dumps({"fts": emu.fts_paths, "imu": emu.imu_path,  # to the supervisor's pipe
-                      "can_hub_port": None if hub is None else hub.port,
-                      "can_hub_token": None if hub is None else hub.token_hex}), flush=True)
-    emu_thread = threading.Thread(target=emu.run, name="emulation", daemon=True)
-    emu_thread.start()
-    server = None
-    stop = threading.Event()
-    from aaubot.platform.servers.signals import on_stop_signals
-
-    on_stop_signals(stop.set)
-    host_buses = {}
-    code = 0
-    try:
-        if args.can_server:
-            from aaubot.errors import AaubotError
-            from aaubot.platform.servers.can_server import CanServer
-
-            host_buses = {n: open_can_bus(s) for n, s in specs.items()}
-            try:
-                from aaubot.platform.can.commissioning import Commissioning
-
-                server = CanServer(seg, host_buses, commissioning=None if args.commissioning
-                                   is None else Commissioning.from_json(args.commissioning))
-                server.start()
-            except AaubotError as exc:
-                print(f"can-server: error: {exc}", file=sys.stderr, flush=True)
-                return 2
-            can_thread = threading.Thread(target=server.run, name="can-server", daemon=True)
-            can_thread.start()
-        while not stop.is_set() and emu_thread.is_alive():
-            stop.wait(0.1)
-    finally:
-        if server is not None:  # amplifiers off first, while the emulators still listen
-            server.stop()
-            can_thread.join(2.0)
-            server.close()
-        if server is not None or hub is not None:
-            # the CAN server's last control words (disable) may still be on their way; a
-            # dead CAN server leaves it to the heartbeat consumers (their time + margin)
-            from aaubot.platform.can.epos_driver import HEARTBEAT_CONSUMER_MS
-
-            deadline = time.monotonic() + 1.0 + HEARTBEAT_CONSUMER_MS / 1000.0
-            while time.monotonic() < deadline and any(
-                    e.enabled for e in emu.emulators.values() if e.network is not None):
-                time.sleep(0.01)
-        emu.stop()
-        emu_thread.join(2.0)
-        emu.publish()
-        emu.close()
-        for b in list(buses.values()) + list(host_buses.values()):
-            b.shutdown()
-        if hub is not None:
-            hub.close()
-    return code
-
-
-if __name__ == "__main__":
-    sys.exit(main())

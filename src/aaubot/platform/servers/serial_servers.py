@@ -54,13 +54,9 @@ def serial_timers(segment: Segment) -> dict:
     2 s and the foot wrench takes the newest frames whatever their age.  An unplugged
     port is DISCONNECTED at once in every case."""
     flags = segment.read("flags")
-    if flags["lockstep"]:  # a stand-in robot on device arguments, too (`up --lockstep`)
+    if flags["lockstep"]:  # a stand-in robot (`up --lockstep`, `--emulate` walks)
         return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
-    if not flags["emulate"]:
-        return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
-    if flags["lockstep"]:
-        return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
-    return {"watchdog_timeout_s": 0.05, "give_up_after_s": 30.0, "foot_max_age_s": 0.05}
+    return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
 
 
 class _SerialServer:

@@ -1,26 +1,24 @@
 """The platform supervisor: creates the segment, starts every process, watches, stops.
 
-Processes of an emulated platform (``aaubot platform up --emulate``), each a separate
-Python program started with its device paths as arguments (seed 4.4.2):
+The processes, each a separate Python program started with its device paths as arguments
+(seed 4.4.2), the same on the robot and on a stand-in robot (``aaubot platform emulate``,
+:mod:`aaubot.platform.standin`; the platform does not know which):
 
 ===================  ===============================================================
-emulation (+ CAN)    virtual robot, 23 EPOS emulators on 5 buses, 6 Lorenz and 1 Xsens
-                     emulator on ptys; ``can_transport="inprocess"``: the CAN server
-                     (sensor server 1 + actuator server) runs in this process on
-                     python-can ``virtual`` buses (M4); ``"hub"``: this process hosts
-                     the buses as a loopback CAN hub (127.0.0.1 TCP, bit-timed)
-CAN server           (``"hub"`` only) its own process on ``hub:127.0.0.1:<port>/<n>``
-RS485 server         sensor server 2: six FTS amplifier drivers on the emulators' ptys
-IMU server           the Xsens driver on its pty
+CAN server           sensor server 1 + actuator server on the five buses
+                     (``--bus N=pcan:PCAN_USBBUS<n>``, ``aaubot-hub:...`` on a stand-in);
+                     homes the encoders from the potentiometers before the enable
+RS485 server         sensor server 2: six FTS amplifier drivers on their ports
+IMU server           the Xsens driver on its port
 mirror               read-only TCP mirror (when a port is given)
 ===================  ===============================================================
 
 Shutdown (Ctrl-C, SIGTERM, SIGHUP, ``--seconds``, :meth:`Platform.close`): the CAN server
-first (control word "disable voltage" on every bus), then the serial servers, the mirror
-and the emulation; the report says whether any emulated amplifier was still enabled at the
-end (it must not be), why the platform is in its safe state and the emergency stop's
-latency.  A CAN server that dies instead leaves the amplifiers to their heartbeat
-consumers (they disable themselves within ``HEARTBEAT_CONSUMER_MS``).
+first (control word "disable voltage" on every bus), then the serial servers and the
+mirror; the report says why the platform is in its safe state and when the emergency stop
+was sent.  A CAN server that dies instead leaves the amplifiers to their heartbeat
+consumers (they disable themselves within ``HEARTBEAT_CONSUMER_MS``).  Whether an
+amplifier is still enabled only the amplifiers know (a stand-in reports it).
 
 Emergency stop: :meth:`Platform.emergency_stop` writes a request into the segment; the CAN
 server quick-stops every amplifier in the cycle it sees it and latches.
@@ -40,16 +38,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aaubot.errors import ConfigError, DeviceError
+from aaubot.errors import DeviceError
 from aaubot.platform.servers.watchdog import device_name
 from aaubot.platform.shm.layout import (
     DEVICE_SLOTS,
-    EMU_CONTROL_DTYPE,
     ESTOP_REASON_BYTES,
     ESTOP_REQUEST_DTYPE,
     FLAGS_DTYPE,
     DeviceHealth,
-    DeviceKind,
     Segment,
     ServerRole,
     ServerState,
@@ -59,12 +55,11 @@ from aaubot.robotio.interface import AmplifierMode
 __all__ = ["LOCKSTEP_COMMAND_TIMEOUT_S", "Platform", "platform_status"]
 
 LOCKSTEP_COMMAND_TIMEOUT_S = 60.0
-"""A lockstep platform (the in-segment emulation with the hub transport, ``platform up
---lockstep`` on device arguments): how long a cycle waits for the attached controller's
-command before the safe state.  A walk attaches before its controller's first ticks, which
-load numba kernels and build plan tables: at load 12-15 on this 2-core machine that took
-more than the CAN server's default 5 s (`walk --backend platform --emulate` went to its
-safe state at cycle 1)."""
+"""A lockstep platform (``platform up --lockstep``, a walk's ``--emulate``): how long a
+cycle waits for the attached controller's command before the safe state.  A walk attaches
+before its controller's first ticks, which load numba kernels and build plan tables: at
+load 12-15 on this 2-core machine that took more than the CAN server's default 5 s (`walk
+--backend platform --emulate` went to its safe state at cycle 1)."""
 
 
 @dataclass
@@ -110,57 +105,44 @@ class Platform:
     fts_paths: list[str] = field(default_factory=list)
     imu_path: str | None = None
     _closed: bool = False
-    _temp_files: list[str] = field(default_factory=list)
 
     # ---- start ---------------------------------------------------------------------------
     @classmethod
-    def _create(cls, config, emulate: bool) -> Platform:
+    def _create(cls, config) -> Platform:
         """The platform's shared-memory segment with its start flags (enabled motors, mode,
-        emulated or on devices, lockstep), no process started yet."""
+        lockstep), no process started yet."""
         name = config.name or f"p{os.getpid()}-{time.monotonic_ns() % 100000}"
         seg = Segment.create(name, config.period_s, replace=True)
         flags = np.zeros(1, FLAGS_DTYPE)[0]
         for m in config.enable:
             flags["enable"][int(m)] = 1
         flags["mode"] = int(AmplifierMode(config.mode))
-        flags["emulate"] = int(emulate)
         flags["lockstep"] = int(config.lockstep)
         seg.write("flags", flags)
         return cls(name, seg)
 
     @classmethod
-    def start_emulated(cls, config) -> Platform:
-        """Start the emulated platform described by a
-        :class:`~aaubot.platform.robotio.PlatformConfig`."""
-        plat = cls._create(config, emulate=True)
-        try:
-            plat._start_children(config)
-        except BaseException:
-            plat.close()
-            raise
-        return plat
-
-    @classmethod
     def start_hardware(cls, devices, config, robot_config_path: str | None = None,
                        read_window_s: float | None = None, home: bool = True,
-                       hub_token: str | None = None) -> Platform:
+                       hub_token: str | None = None, encoders_homed: bool = False) -> Platform:
         """Start the platform on device arguments (seed 4.4.2), as on the robot:
         ``devices`` = a :class:`~aaubot.platform.probe.DeviceArgs` (five CAN buses, six FTS
         ports, the IMU port).  The CAN server homes the encoders from the potentiometers
         (``home``) with the robot configuration at ``robot_config_path`` (default: the
-        checked-in one).  ``hub_token``: the loopback hub's token (environment of the CAN
-        server only)."""
-        plat = cls._create(config, emulate=False)
+        checked-in one); ``encoders_homed`` (without ``home``): the position counters are
+        taken as the joint angles.  ``hub_token``: the loopback hub's token (environment of
+        the CAN server only)."""
+        plat = cls._create(config)
         try:
             plat._start_hardware_children(config, devices, robot_config_path, read_window_s,
-                                          home, hub_token)
+                                          home, hub_token, encoders_homed)
         except BaseException:
             plat.close()
             raise
         return plat
 
     def _start_hardware_children(self, config, devices, robot_config_path, read_window_s,
-                                 home, hub_token) -> None:
+                                 home, hub_token, encoders_homed=False) -> None:
         from aaubot.platform.can.commissioning import Commissioning
         from aaubot.platform.can.hub import TOKEN_ENV
 
@@ -170,6 +152,8 @@ class Platform:
                 *[f"--bus={b}={spec}" for b, spec in sorted(devices.can.items())]]
         if home:
             args.append("--home")
+        elif encoders_homed:
+            args.append("--encoders-homed")
         if robot_config_path is not None:
             args.append(f"--robot-config={robot_config_path}")
         if read_window_s is not None:
@@ -228,53 +212,6 @@ class Platform:
             raise DeviceError(f"{child.name} did not come up within {timeout_s:g} s: {why}")
         raise DeviceError(f"{child.name} stopped during start-up (exit {code}): {why}")
 
-    def _start_children(self, config) -> None:
-        from aaubot.platform.can.commissioning import Commissioning, commissioning_from_amplifier
-
-        n = self.name
-        args = [f"--shm={n}", f"--seed={config.seed}"]
-        if config.q0_deg is not None:
-            args.append("--q0-deg=" + ",".join(f"{v:.9g}" for v in config.q0_deg))
-        spec = getattr(config, "sim", None)
-        commissioning = getattr(config, "commissioning", None)
-        if spec is not None:  # the run's virtual robot, serialised for the emulation
-            fd, path = tempfile.mkstemp(prefix=f"aaubot-{n}-sim-", suffix=".json")
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(spec.to_json())
-            self._temp_files.append(path)
-            args.append(f"--sim-spec={path}")
-            if commissioning is None:  # the amplifiers get what the simulation runs
-                commissioning = commissioning_from_amplifier(spec.config.amplifier)
-        commissioning = commissioning or Commissioning()
-        commission = f"--commissioning={commissioning.to_json()}"
-        transport = getattr(config, "can_transport", "inprocess")
-        if transport == "hub":
-            # the emulation hosts the five buses (loopback hub, 127.0.0.1 TCP); the CAN
-            # server is a process of its own on them, as on the robot with PEAK adapters
-            emu = self._spawn("emulation", ServerRole.EMULATION, _python_module(
-                "aaubot.platform.servers.emulation", *args, "--can-hub"), True)
-            paths = self._read_first_line(emu, config.start_timeout_s)
-            port = int(paths["can_hub_port"])
-            from aaubot.platform.can.hub import TOKEN_ENV
-
-            # the hub's token reaches the CAN server in its environment (not argv)
-            timeout = [f"--command-timeout-s={LOCKSTEP_COMMAND_TIMEOUT_S:g}"] \
-                if config.lockstep else []
-            self._spawn("CAN server", ServerRole.CAN, _python_module(
-                "aaubot.platform.servers.can_server", f"--shm={n}", commission, *timeout,
-                *[f"--bus={b}=hub:127.0.0.1:{port}/{b}" for b in range(1, 6)]), False,
-                env_extra={TOKEN_ENV: str(paths["can_hub_token"])})
-        elif transport == "inprocess":
-            buses = [f"--bus={b}=virtual:aaubot-{n}-{b}" for b in range(1, 6)]
-            emu = self._spawn("emulation+CAN server", ServerRole.CAN, _python_module(
-                "aaubot.platform.servers.emulation", *args, *buses, "--can-server",
-                commission), True)
-            paths = self._read_first_line(emu, config.start_timeout_s)
-        else:
-            raise ConfigError(f"CAN transport {transport!r}: expected 'inprocess' or 'hub'")
-        self.fts_paths, self.imu_path = paths["fts"], paths["imu"]
-        self._start_serial_and_mirror(config, n)
-
     def _start_serial_and_mirror(self, config, n: str) -> None:
         """The RS485 (FTS) and IMU servers on their ports, the TCP mirror if asked, then
         wait until every server runs (both start paths)."""
@@ -315,15 +252,6 @@ class Platform:
     def status(self) -> dict:
         return platform_status(self.segment, self.children)
 
-    def unplug(self, kind: DeviceKind, index: int) -> None:
-        """Ask the emulation to pull one device's cable (fault injection)."""
-        rec = np.zeros(1, EMU_CONTROL_DTYPE)[0]
-        prev = self.segment.read("emu_control")
-        rec["request"] = int(prev["request"]) + 1
-        rec["kind"] = int(kind)
-        rec["index"] = index
-        self.segment.write("emu_control", rec)
-
     def emergency_stop(self, reason: str = "requested") -> None:
         """Ask the CAN server for an emergency stop (quick stop on every amplifier, latched);
         returns at once (see :meth:`estop_state`)."""
@@ -353,10 +281,8 @@ class Platform:
             report = self.status()
         except Exception:  # noqa: BLE001 - the report is best effort
             report = {}
-        order = sorted(self.children, key=lambda c: (c.role is not ServerRole.CAN,
-                                                     c.role is ServerRole.EMULATION))
-        # the CAN server first (amplifiers off; in process it stops before the emulators
-        # of its process), then the serial servers and the mirror, then the emulation
+        order = sorted(self.children, key=lambda c: c.role is not ServerRole.CAN)
+        # the CAN server first (amplifiers off), then the serial servers and the mirror
         for child in order:
             if child.proc.poll() is None:
                 child.proc.send_signal(signal.SIGTERM)
@@ -368,29 +294,17 @@ class Platform:
                     child.proc.wait(5.0)
                 except subprocess.TimeoutExpired:  # reported by its exit code (None)
                     pass
-        emu = self.segment.read("emulation")
-        enabled = [device_name(DeviceKind.EPOS, k) for k in range(len(emu["drive_enabled"]))
-                   if emu["drive_enabled"][k] and emu["node_present"][k]]
         report["homing"] = homing_report(self.segment)
-        report["amplifiers_enabled_at_exit"] = enabled
-        report["heartbeat_disabled"] = int(np.count_nonzero(emu["heartbeat_disables"]))
-        estop = estop_report(self.segment)
-        if estop is not None:
-            stopped = [int(v) for v in emu["quick_stop_sync"] if v >= 0]
-            estop["amplifiers_quick_stopped"] = len(stopped)
-            estop["latency_cycles"] = max(stopped) - estop["sync"] if stopped else None
-        report["estop"] = estop
+        # only the amplifiers know whether their power stages are still on (a stand-in
+        # robot reports it: platform.standin); the platform cannot see them
+        report["amplifiers_enabled_at_exit"] = None
+        report["estop"] = estop_report(self.segment)
         report["exit_codes"] = {c.name: c.proc.returncode for c in self.children}
         for child in self.children:
             if child.proc.stdout is not None:
                 child.proc.stdout.close()
             try:
                 os.unlink(child.log_path)
-            except OSError:
-                pass
-        for path in self._temp_files:
-            try:
-                os.unlink(path)
             except OSError:
                 pass
         self.segment.close()
@@ -443,10 +357,8 @@ def platform_status(segment: Segment, children: list[_Child] | None = None) -> d
             "rate_hz": round(float(rec["rate_hz"]), 1), "samples": int(rec["samples"]),
             "lost": int(rec["lost"])})
     cyc = segment.read("cycle")
-    emu = segment.read("emulation")
     out = {"cycle": int(cyc["cycle"]), "time_s": round(float(cyc["time_s"]), 4),
-           "safe_state": bool(cyc["safe_state"]), "servers": servers, "devices": devices,
-           "emulation_time_s": round(float(emu["time_s"]), 4)}
+           "safe_state": bool(cyc["safe_state"]), "servers": servers, "devices": devices}
     if children is not None:
         dead = [f"{c.name} exited ({c.proc.returncode})" for c in children
                 if c.proc.poll() is not None]

@@ -36,7 +36,6 @@ import numpy as np
 
 from aaubot.errors import AaubotError, ConfigError
 from aaubot.platform.shm.seqlock import SEQ_BYTES, SeqlockRecord, check_cpu
-from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import N_CAN_BUSES, N_MOTORS
 
 __all__ = [
@@ -45,13 +44,13 @@ __all__ = [
     "BLOCKS", "BlockSpec", "HOMING_DTYPE", "HOMING_REASON_BYTES", "HomingSource",
     "Segment", "ShmLayoutError", "device_slot", "layout_hash",
     "CYCLE_DTYPE", "EPOS_DTYPE", "FTS_DTYPE", "IMU_DTYPE", "FLAGS_DTYPE", "COMMAND_DTYPE",
-    "RING_HEAD_DTYPE", "ACTUATOR_DTYPE", "SERVER_DTYPE", "DEVICE_DTYPE", "EMULATION_DTYPE",
-    "EMU_CONTROL_DTYPE", "MESSAGE_BYTES", "ESTOP_REQUEST_DTYPE", "ESTOP_STATE_DTYPE",
+    "RING_HEAD_DTYPE", "ACTUATOR_DTYPE", "SERVER_DTYPE", "DEVICE_DTYPE",
+    "MESSAGE_BYTES", "ESTOP_REQUEST_DTYPE", "ESTOP_STATE_DTYPE",
     "ESTOP_SOURCES", "ESTOP_SOURCE_NAMES", "ESTOP_REASON_BYTES",
 ]
 
 MAGIC = b"AAUBOTSM"
-LAYOUT_VERSION = 4
+LAYOUT_VERSION = 5
 HEADER_SIZE = 1024
 SHM_DIR = Path("/dev/shm")
 RING_SLOTS = 16
@@ -86,8 +85,7 @@ class ServerRole(IntEnum):
     RS485 = 2  # sensor server 2: the six Lorenz FTS amplifiers
     IMU = 3  # sensor server 3: the Xsens MTi (the seed's unfinished part)
     MIRROR = 4
-    EMULATION = 5
-    CONTROLLER = 6
+    CONTROLLER = 5
 
 
 class HomingSource(IntEnum):
@@ -95,7 +93,7 @@ class HomingSource(IntEnum):
 
     NONE = 0  # not homed (yet, or refused: see the record's reason)
     POTENTIOMETERS = 1  # start-up homing from the potentiometers (the robot's way)
-    IDEAL = 2  # the in-segment emulation: encoders already count from joint zero
+    IDEAL = 2  # --encoders-homed: the position counters taken as the joint angles
 
 
 class ServerState(IntEnum):
@@ -190,9 +188,8 @@ IMU_DTYPE = np.dtype([
 FLAGS_DTYPE = np.dtype([
     ("enable", "u1", (8,)),  # Measurement index -> 1 on / 0 off (seed 4.2); [7] spare
     ("mode", "i1"),  # the platform's command mode (PDO plan, Tables J.1-J.3)
-    ("emulate", "u1"),
     ("lockstep", "u1"),
-    ("_pad", "u1", (5,)),
+    ("_pad", "u1", (6,)),
 ], align=True)
 
 COMMAND_DTYPE = np.dtype([
@@ -227,27 +224,6 @@ DEVICE_DTYPE = np.dtype([
     ("health", "u1"), ("_pad", "u1", (7,)),
 ], align=True)
 
-EMULATION_DTYPE = np.dtype([
-    ("time_s", "<f8"),  # virtual robot time
-    ("steps", "<u8"),  # control periods stepped
-    ("joint_position_rad", "<f8", (N_JOINTS,)),  # ground truth
-    ("joint_velocity_rad_s", "<f8", (N_JOINTS,)),
-    ("base_position_m", "<f8", (3,)), ("base_quat_wxyz", "<f8", (4,)), ("com_m", "<f8", (3,)),
-    ("drive_enabled", "u1", (N_MOTORS,)),  # emulated EPOS power stage on
-    ("node_present", "u1", (N_MOTORS,)),  # emulated EPOS on its bus
-    ("fts_present", "u1", (N_FTS_AMPLIFIERS,)),
-    ("imu_present", "u1"), ("_pad", "u1", (7,)),
-    ("serial_frames", "<u8"),  # FTS frames + IMU packets emitted (lockstep: by model time)
-    ("serial_late", "<u8"),  # lockstep cycles whose serial frames were not published in time
-    ("quick_stop_sync", "<i8", (N_MOTORS,)),  # SYNCs the EPOS had seen at its first quick
-    # stop (-1: none)
-    ("heartbeat_disables", "<u4", (N_MOTORS,)),  # heartbeat timeouts that switched the
-    # EPOS's power stage off (a timeout after an orderly stop finds it off already)
-    ("drive_state", "<u2", (N_MOTORS,)),  # statusword state bits (DriveState)
-    ("nmt_state", "u1", (N_MOTORS,)),  # NMT state (0x04 stopped, 0x05 op., 0x7F pre-op.)
-    ("_pad2", "u1", (1,)),
-], align=True)
-
 ESTOP_SOURCES = 2
 ESTOP_SOURCE_NAMES = ("supervisor", "controller")
 """Emergency-stop request records: 0 the platform supervisor (`platform up --estop-at`,
@@ -261,7 +237,7 @@ ESTOP_REQUEST_DTYPE = np.dtype([
 ], align=True)
 ESTOP_STATE_DTYPE = np.dtype([
     ("cycle", "<u8"),  # the CAN server's cycle when the quick stop went out
-    ("sync", "<u8"),  # SYNCs sent by then (the emulation's quick_stop_sync is comparable)
+    ("sync", "<u8"),  # SYNCs sent by then (a stand-in's quick_stop_sync is comparable)
     ("stamp_ns", "<i8"),
     ("latched", "u1"), ("_pad", "u1", (7,)),
     ("reason", f"S{ESTOP_REASON_BYTES}"),
@@ -280,13 +256,6 @@ HOMING_DTYPE = np.dtype([
     ("reason", f"S{HOMING_REASON_BYTES}"),  # why not homed (names the joint)
 ], align=True)
 """Start-up homing (:mod:`aaubot.platform.homing`), written once by the CAN server."""
-
-EMU_CONTROL_DTYPE = np.dtype([
-    ("request", "<u8"),  # incremented per request
-    ("kind", "u1"),  # DeviceKind to unplug
-    ("_pad", "u1", (3,)),
-    ("index", "<i4"),  # motor index / FTS amplifier / 0
-], align=True)
 
 
 @dataclass(frozen=True)
@@ -316,8 +285,6 @@ BLOCKS: tuple[BlockSpec, ...] = (
     BlockSpec("actuator", ACTUATOR_DTYPE, 1, "CAN server (actuator server)"),
     BlockSpec("servers", SERVER_DTYPE, len(ServerRole), "each process its own record"),
     BlockSpec("devices", DEVICE_DTYPE, len(DEVICE_SLOTS), "the server of the device"),
-    BlockSpec("emulation", EMULATION_DTYPE, 1, "emulation process (--emulate only)"),
-    BlockSpec("emu_control", EMU_CONTROL_DTYPE, 1, "supervisor / tests"),
     BlockSpec("estop_request", ESTOP_REQUEST_DTYPE, ESTOP_SOURCES,
               "supervisor (0), controller (1)"),
     BlockSpec("estop_state", ESTOP_STATE_DTYPE, 1, "CAN server"),

@@ -212,3 +212,85 @@ def test_attach_refuses_an_unhomed_platform_naming_why():
         checked.close()
     finally:
         seg.close()
+
+
+def test_watch_leaves_out_cycles_without_a_sample():
+    """A cycle whose TxPDO did not arrive carries the driver's older values (the zeros before
+    the first sample): it is not averaged.  With it, 1 zero-mV reading in 25 shifts the mean
+    of the left knee at 36 deg by (36 + 50) / 25 = 3.4 deg, beyond its band (2.9 deg)."""
+    from aaubot.platform.can.units import joint_units
+    from aaubot.platform.watch import PotWatch
+    from aaubot.robot.wiring import MOTORS_BY_INDEX
+
+    cfg = default_config()
+    j = Joint.LEFT_KNEE_PITCH
+    theta = math.radians(36.0)
+    qc = np.array([joint_units(m.joint).position_qc(theta if m.joint is j else 0.0)
+                   for m in MOTORS_BY_INDEX])
+    deg = np.array([36.0 if m.joint is j else 0.0 for m in MOTORS_BY_INDEX])
+    mv = np.round((512 + deg / SEED_DEG_PER_STEP) * 5000 / 1024)
+    first = [m.index for m in MOTORS_BY_INDEX if m.joint is j][0]
+    missing = np.ones(23, dtype=bool)
+    missing[first] = False
+    n = cfg.watch.window_cycles
+    for fresh_first in (False, True):
+        watch = PotWatch(cfg, joint_units)
+        trips = [watch.update(np.zeros(23), np.zeros(23), missing if fresh_first else None)]
+        trips += [watch.update(qc, mv, np.ones(23, dtype=bool)) for _ in range(n - 1)]
+        if fresh_first:  # the zero cycle left out: 24 cycles, no mean yet, then fine
+            assert watch.count == n - 1 and trips == [None] * n
+            assert watch.update(qc, mv) is None
+        else:  # averaged in: the zeros trip the watch at the window's first mean
+            assert trips[-1] is not None and trips[-1].layer in (2, 3)
+
+
+def test_snapshot_carries_the_watch_trip_and_the_supervisor_trips_with_its_reason():
+    """Layer 2 of issue 16 on the controller's side: the CAN server's safe state for the
+    encoder-potentiometer watch reaches the snapshot (``cycle.fault``), and the supervisor
+    of the walk trips with the reason ``encoder-potentiometer disagreement`` (all off); the
+    same safe state for another reason does not give this reason."""
+    import os
+
+    from aaubot.control.supervisor import SafeState, Supervisor, TripReason
+    from aaubot.platform.robotio import snapshot_from_records
+    from aaubot.platform.shm.layout import SAFE_STATE_REASONS, Segment
+    from aaubot.robot.wiring import MOTORS_BY_INDEX
+    from aaubot.robotio.interface import AmplifierMode
+
+    seg = Segment.create(f"supreason-{os.getpid()}", 0.004, replace=True)
+    try:
+        flags = seg.read("flags")
+        flags["enable"][:] = 1
+        seg.write("flags", flags)
+        epos = seg.read("epos")
+        epos["motor"]["sequence"] = 1
+        epos["motor"]["fresh"] = 1
+        knee = [m.index for m in MOTORS_BY_INDEX if m.joint is Joint.LEFT_KNEE_PITCH][0]
+        epos["motor"]["position_rad"][knee] = math.radians(36.0)
+        epos["motor"]["absolute_rad"][knee] = math.radians(29.0)
+        seg.write("epos", epos)
+        results = {}
+        for reason in ("encoder_potentiometer", "device_silent"):
+            cycle = seg.read("cycle")
+            cycle["cycle"], cycle["safe_state"] = 7, 1
+            cycle["fault"] = SAFE_STATE_REASONS.index(reason)
+            seg.write("cycle", cycle)
+            snap = snapshot_from_records(seg.read("flags"), seg.read("cycle"), seg.read("epos"),
+                                         seg.read("fts"), seg.read("imu"))
+            sup = Supervisor()
+            z = np.zeros(23)
+            cmd = sup.filter(snap, np.full(23, int(AmplifierMode.CURRENT)), z, z, z)
+            results[reason] = (snap.valid["encoder_potentiometer"], sup.trip, cmd)
+    finally:
+        seg.close()
+    valid, trip, cmd = results["encoder_potentiometer"]
+    assert valid is False
+    assert trip is not None and trip.reason is TripReason.ENCODER_POTENTIOMETER
+    assert trip.action is SafeState.DISABLE and trip.tick == 1
+    assert trip.to_json()["reason"] == "encoder-potentiometer disagreement"
+    assert "joint 11 (left_knee_pitch) potentiometer 29.00 deg, encoder 36.00 deg" in \
+        trip.detail
+    assert (np.asarray(cmd.mode) == int(AmplifierMode.DISABLED)).all()
+    valid, trip, _ = results["device_silent"]
+    assert valid is True and (trip is None or trip.reason is not
+                              TripReason.ENCODER_POTENTIOMETER)

@@ -15,6 +15,11 @@ Layers of the seed, and what we add (deviation K7):
 4. **Non-finite commands** (NaN/inf from any controller) are never sent.
 5. **Watchdog** -- stale sensor data (sequence number or time not advancing, or a
    measurement group flagged invalid) for ``watchdog_ticks`` ticks.
+6. **Encoder-potentiometer disagreement** (issue 16, deviation H3) -- the platform's CAN
+   server compares each joint's potentiometer with its encoder and goes to its safe state
+   (every amplifier off) when they disagree beyond its band; the snapshot says so
+   (``valid["encoder_potentiometer"]`` False) and the supervisor trips with this reason,
+   action ``DISABLE`` (the amplifiers are off already: nothing can hold).
 
 Every trip latches, is logged with its reason (:class:`Trip`) and leads to a defined
 :class:`SafeState`: ``HOLD`` -- every healthy joint's motor 1 holds in position mode (the
@@ -33,6 +38,7 @@ import numpy as np
 from aaubot.control.posture import MOTOR_JOINT, SLAVE
 from aaubot.errors import ConfigError
 from aaubot.robot.description import MOTORS, RobotDescription, default_description
+from aaubot.robot.joints import Joint
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import AmplifierMode, CommandSet, SensorSnapshot
 
@@ -53,6 +59,7 @@ class TripReason(Enum):
     FOLLOWING_ERROR = "following error"
     POTENTIOMETER = "potentiometer out of range"
     AMPLIFIER_FAULT = "amplifier fault"
+    ENCODER_POTENTIOMETER = "encoder-potentiometer disagreement"
 
 
 @dataclass(frozen=True)
@@ -92,7 +99,8 @@ class SupervisorConfig:
         TripReason.STALE_SENSOR_DATA: SafeState.HOLD,
         TripReason.FOLLOWING_ERROR: SafeState.HOLD,
         TripReason.POTENTIOMETER: SafeState.DISABLE,
-        TripReason.AMPLIFIER_FAULT: SafeState.HOLD})
+        TripReason.AMPLIFIER_FAULT: SafeState.HOLD,
+        TripReason.ENCODER_POTENTIOMETER: SafeState.DISABLE})
 
     @classmethod
     def from_dict(cls, d: dict) -> SupervisorConfig:
@@ -109,7 +117,9 @@ class SupervisorConfig:
                     TripReason.POTENTIOMETER: _safe_state(d["potentiometer_action"],
                                                           "potentiometer_action"),
                     TripReason.AMPLIFIER_FAULT: _safe_state(d["amplifier_fault_action"],
-                                                            "amplifier_fault_action")})
+                                                            "amplifier_fault_action"),
+                    # the platform has switched every amplifier off: no choice to make
+                    TripReason.ENCODER_POTENTIOMETER: SafeState.DISABLE})
 
 
 class PotentiometerCircuit:
@@ -218,6 +228,8 @@ class Supervisor:
                velocity_rad_s: np.ndarray, current_a: np.ndarray) -> CommandSet:
         """The command to send for this tick's proposal (arrays of 23, not modified)."""
         self.tick += 1
+        if snap.valid.get("encoder_potentiometer", True) is False:  # first: the cause
+            self._raise(snap, TripReason.ENCODER_POTENTIOMETER, _disagreement(snap))
         stale = self._watchdog(snap)
         if stale is not None:
             self._raise(snap, TripReason.STALE_SENSOR_DATA, stale)
@@ -287,6 +299,18 @@ class Supervisor:
         m[self._dead] = int(AmplifierMode.DISABLED)
         hold = np.clip(self._hold_position, self.lower_motor, self.upper_motor)
         return CommandSet(m, hold, z, z.copy())
+
+
+def _disagreement(snap: SensorSnapshot) -> str:
+    """The joint whose potentiometer and encoder disagree most in this snapshot."""
+    d = snap.joint_absolute_rad - snap.joint_position_rad
+    if not np.isfinite(d).any():
+        return "the platform's encoder-potentiometer watch tripped (no readings)"
+    j = int(np.nanargmax(np.abs(d)))
+    joint = list(Joint)[j]  # seed order: index j is joint j + 1
+    return (f"the platform's encoder-potentiometer watch tripped: joint {int(joint)} "
+            f"({joint.joint_name}) potentiometer {np.degrees(snap.joint_absolute_rad[j]):.2f} "
+            f"deg, encoder {np.degrees(snap.joint_position_rad[j]):.2f} deg")
 
 
 __all__ = ["ENCODER_COUNTS_PER_TURN", "PotentiometerCircuit", "SafeState", "Supervisor",

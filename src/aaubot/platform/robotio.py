@@ -25,7 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aaubot.errors import ConfigError, DeviceError
-from aaubot.platform.shm.layout import Measurement, Segment, ServerRole, ServerState
+from aaubot.platform.shm.layout import (
+    SAFE_STATE_REASONS,
+    Measurement,
+    Segment,
+    ServerRole,
+    ServerState,
+)
 from aaubot.platform.shm.ring import CommandRingWriter
 from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
@@ -48,6 +54,7 @@ for _m in MOTORS_BY_INDEX:
     if _m.unit == 1:
         FIRST_MOTOR_OF_JOINT[_m.joint.index] = _m.index
 _JOINT_HAS_MOTOR = FIRST_MOTOR_OF_JOINT >= 0
+_ENCODER_POTENTIOMETER = SAFE_STATE_REASONS.index("encoder_potentiometer")
 _NAN3 = np.full(3, math.nan)
 
 
@@ -98,6 +105,9 @@ def snapshot_from_records(flags: np.void, cycle: np.void, epos: np.void, fts: np
                     and fts["foot"]["valid"].all()),
         "imu": bool(enable[Measurement.IMU] and imu["valid"]),
         "safe_state": bool(cycle["safe_state"]),
+        # False: the platform's encoder-potentiometer watch put it into its safe state
+        "encoder_potentiometer": not (bool(cycle["safe_state"]) and int(cycle["fault"])
+                                      == _ENCODER_POTENTIOMETER),
     }
     return SensorSnapshot(
         time_s=float(cycle["time_s"]), sequence=int(cycle["cycle"]),
@@ -146,7 +156,10 @@ class ShmRobotIO(RobotIO):
     def cycle(self) -> int:
         return int(self.segment.read("cycle")["cycle"])
 
-    def _wait_cycle_after(self, cycle: int, timeout_s: float) -> np.void:
+    def _wait_cycle_after(self, cycle: int, timeout_s: float,
+                          in_safe_state: bool = False) -> np.void | None:
+        """The cycle record once it is past ``cycle``.  In the platform's safe state (no
+        more cycles) DeviceError, or with ``in_safe_state`` None after one period."""
         deadline = time.monotonic() + timeout_s
         rec = self.segment.record("cycle")
         while True:
@@ -154,6 +167,9 @@ class ShmRobotIO(RobotIO):
             if int(value["cycle"]) > cycle:
                 return value
             if value["safe_state"]:
+                if in_safe_state:
+                    time.sleep(self.control_period_s)
+                    return None
                 raise DeviceError(f"platform in its safe state: {self.fault_message()}")
             if time.monotonic() > deadline:
                 can = self.segment.read("servers", ServerRole.CAN)
@@ -213,8 +229,16 @@ class ShmRobotIO(RobotIO):
         self.segment.write("estop_request", rec, 1)
 
     def step(self) -> None:
-        """Wait for the drivers' next cycle (its readings are then in the segment)."""
-        self._wait_cycle_after(self._last_cycle, self.step_timeout_s)
+        """Wait for the drivers' next cycle (its readings are then in the segment).  In the
+        platform's safe state (amplifiers off, no more cycles) it returns after one period:
+        the next :meth:`read` gives the last cycle again, flagged ``valid["safe_state"]``
+        (and ``valid["encoder_potentiometer"]`` False if the watch tripped), so the
+        controller's supervisor trips and the loop ends in its own time.  DeviceError when
+        the drivers stop cycling otherwise (``step_timeout_s``)."""
+        if self._wait_cycle_after(self._last_cycle, self.step_timeout_s,
+                                  in_safe_state=True) is None:
+            self._report(ServerState.RUNNING, "platform in its safe state")
+            return
         self._last_cycle = self.cycle
         self._report(ServerState.RUNNING, "running")
 

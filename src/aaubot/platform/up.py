@@ -6,11 +6,11 @@ the encoders from the potentiometers (``--robot-config``, default the checked-in
 robot.toml) and then runs as on the robot; the first JSON line gives ``homing`` (``homed``,
 ``joint_rad``: 19 angles, null for the toes).  ``--emulate`` starts the stand-in robot
 (``aaubot platform emulate`` as a process of its own) and then exactly that hardware path
-on its device file; with ``--mirror-port`` also the TCP mirror; every second it prints each server's state and rate
-and each device group's rate and watchdog health.  Ctrl-C, SIGTERM, SIGHUP or
-``--seconds`` shut it down with the amplifiers disabled; ``--estop-at T`` triggers the
-emergency stop (quick stop of every amplifier, latched) T seconds in.  The final report
-(last line; with ``--json`` one JSON document) gives ``amplifiers_enabled_at_exit``,
+on its device file; with ``--mirror-port`` also the TCP mirror; every second it prints
+each server's state and rate and each device group's rate and watchdog health.  Ctrl-C,
+SIGTERM, SIGHUP or ``--seconds`` shut it down with the amplifiers disabled; ``--estop-at
+T`` triggers the emergency stop (quick stop of every amplifier, latched) T seconds in.  The
+final report (last line; with ``--json`` one JSON document) gives ``amplifiers_enabled_at_exit``,
 ``safe_state_reason``, ``shutdown`` (clean, fault or signal) and, with ``--estop-at``,
 ``estop_latency_cycles``.  The exit code is 1 if a fault or the emergency stop put the
 platform into its safe state (the report names it) and 0 otherwise.

@@ -239,3 +239,46 @@ def test_a_walk_attached_to_the_platform_matches_the_emulate_walk(tmp_path):
     # serial servers): tracking within 0.02 deg RMS, 0.1 deg max of each other
     assert abs(a["joint_tracking_rms_deg"] - e["joint_tracking_rms_deg"]) < 0.02
     assert abs(a["joint_tracking_max_deg"] - e["joint_tracking_max_deg"]) < 0.1
+
+
+def test_a_walk_on_a_platform_whose_potentiometer_drifts_ends_with_the_watch_reason(tmp_path):
+    """Layer 2 of issue 16 as a walk meets it: `walk --attach` on `platform up --lockstep`
+    over a stand-in whose joint 19 potentiometer drifts 20 deg/s (model time).  The CAN
+    server's watch trips (cycle ~43, see the drift test above), every amplifier goes off,
+    and the walk's own supervisor reports it: the first trip of its summary has the reason
+    `encoder-potentiometer disagreement`, naming joint 19; the walk ends normally (exit 0)
+    with the steps counted before it."""
+    from aaubot.platform.servers.simspec import SimSpec
+    from aaubot.walk.config import build_tree, sim_config
+
+    tree = build_tree({})
+    sim, desc = sim_config(tree)
+    spec = tmp_path / "sim.json"
+    spec.write_text(SimSpec(sim, desc, float(tree["sim"]["floor_friction"])).to_json())
+    comm = _walk_commissioning(tmp_path)
+    stand_in = StandIn(tmp_path, "--seed", "0", "--pot-offset-rms", "0", "--pot-gain-rms",
+                       "0", "--pot-drift", "19=20", "--sim-spec", str(spec))
+    try:
+        up = _up(stand_in.devices, "--lockstep", "--commissioning", str(comm))
+        name = _first_line(up)["name"]
+        walk = subprocess.run(_cli("walk", "--gait", "static-fast", "--steps", "2", "--seconds",
+                                   "0.6", "--json", "--no-video", "--quiet", "--backend",
+                                   "platform", "--attach", name),
+                              capture_output=True, text=True, timeout=400)
+        final = _stop(up)
+    finally:
+        stand_in.close()
+    assert walk.returncode == 0, walk.stderr[-3000:]
+    summary = json.loads(walk.stdout)
+    trips = summary.get("supervisor_trips", summary.get("details", {}).get("supervisor_trips"))
+    assert trips, summary
+    assert trips[0]["reason"] == "encoder-potentiometer disagreement"
+    assert trips[0]["action"] == "disable"
+    assert "joint 19 (left_shoulder_pitch)" in trips[0]["detail"]
+    # the drift leaves the band at cycle b / (20 deg/s * 4 ms) + 12 (the drift test): the
+    # walk's first tick reads cycle 1, so its trip comes one tick after that cycle
+    config = load_config()
+    band = config.watch.band_deg(SEED_DEG_PER_STEP, math.radians(POSE_DEG[18]))
+    expect = band / (20.0 * 0.004) + (config.watch.window_cycles - 1) / 2
+    assert abs(trips[0]["tick"] - expect) <= 5
+    assert "encoder-potentiometer watch: joint 19" in final["safe_state_reason"]

@@ -59,6 +59,7 @@ from aaubot.platform.shm.layout import (
     ESTOP_SOURCE_NAMES,
     ESTOP_SOURCES,
     ESTOP_STATE_DTYPE,
+    SAFE_STATE_REASONS,
     SERVER_DTYPE,
     DeviceHealth,
     DeviceKind,
@@ -303,6 +304,10 @@ class CanServer:
         cyc["lockstep"] = self.lockstep
         cyc["safe_state"] = self.driver.safe or self.driver.estop is not None
         cyc["mode"] = int(self.plan.position_mode)  # per-motor modes: the command ring
+        if self.driver.safe and self.driver.faults:
+            cyc["fault"] = SAFE_STATE_REASONS.index(self.driver.faults[0].reason.value)
+        elif self.driver.estop is not None:
+            cyc["fault"] = SAFE_STATE_REASONS.index(FaultReason.EMERGENCY_STOP.value)
         if self.driver.estop is not None and not self.driver.safe:
             self._status(f"EMERGENCY STOP: {self.driver.estop}")
         elif cyc["safe_state"] and self.driver.faults:

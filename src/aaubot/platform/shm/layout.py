@@ -46,7 +46,7 @@ __all__ = [
     "CYCLE_DTYPE", "EPOS_DTYPE", "FTS_DTYPE", "IMU_DTYPE", "FLAGS_DTYPE", "COMMAND_DTYPE",
     "RING_HEAD_DTYPE", "ACTUATOR_DTYPE", "SERVER_DTYPE", "DEVICE_DTYPE",
     "MESSAGE_BYTES", "ESTOP_REQUEST_DTYPE", "ESTOP_STATE_DTYPE",
-    "ESTOP_SOURCES", "ESTOP_SOURCE_NAMES", "ESTOP_REASON_BYTES",
+    "ESTOP_SOURCES", "ESTOP_SOURCE_NAMES", "ESTOP_REASON_BYTES", "SAFE_STATE_REASONS",
 ]
 
 MAGIC = b"AAUBOTSM"
@@ -142,8 +142,13 @@ CYCLE_DTYPE = np.dtype([
     ("lockstep", "u1"),  # 1: the CAN server waits for the controller's command each cycle
     ("safe_state", "u1"),  # 1: amplifiers disabled by a fault
     ("mode", "i1"),  # AmplifierMode of the PDO plan
-    ("_pad", "u1", (5,)),
+    ("fault", "u1"),  # why the safe state: SAFE_STATE_REASONS index (0: none)
+    ("_pad", "u1", (4,)),
 ], align=True)
+SAFE_STATE_REASONS = ("", "emcy", "following_error", "sdo_timeout", "sdo_abort", "bus_off",
+                      "device_silent", "enable_failed", "emergency_stop",
+                      "encoder_potentiometer")
+"""``cycle.fault``: the driver's first fault reason (``epos_driver.FaultReason`` values)."""
 
 EPOS_MOTOR_DTYPE = np.dtype([
     ("sequence", "<u8"),  # cycles with a fresh sample

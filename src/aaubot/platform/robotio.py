@@ -160,7 +160,8 @@ class ShmRobotIO(RobotIO):
                           in_safe_state: bool = False) -> np.void | None:
         """The cycle record once it is past ``cycle``.  In the platform's safe state (no
         more cycles) DeviceError, or with ``in_safe_state`` None after one period."""
-        deadline = time.monotonic() + timeout_s
+        t0 = time.monotonic()
+        deadline = t0 + timeout_s
         rec = self.segment.record("cycle")
         while True:
             value, _ = rec.read()
@@ -176,7 +177,10 @@ class ShmRobotIO(RobotIO):
                 raise DeviceError(f"no driver cycle after {cycle} within {timeout_s:g} s (CAN "
                                   f"server {ServerState(int(can['state'])).name.lower()}: "
                                   f"{bytes(can['message']).decode(errors='replace')})")
-            time.sleep(20e-6)
+            # 20 us while a real-time cycle is due; a longer wait (a lockstep stand-in)
+            # looks 10 times per elapsed time, at most every ms: the spinning took 11 ms
+            # CPU per 79-ms lockstep cycle from the processes that do the work
+            time.sleep(min(1e-3, max(20e-6, 0.1 * (time.monotonic() - t0))))
 
     def fault_message(self) -> str:
         can = self.segment.read("servers", ServerRole.CAN)

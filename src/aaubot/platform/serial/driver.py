@@ -151,7 +151,9 @@ class SerialStreamDriver(abc.ABC):
         if ser is None or not self._state.alive:
             return 0
         try:
-            ser.timeout = self.poll_period_s if timeout_s is None else timeout_s
+            timeout = self.poll_period_s if timeout_s is None else timeout_s
+            if ser.timeout != timeout:  # pyserial reconfigures the port (termios) on every
+                ser.timeout = timeout  # set: per poll that was most of a reader's CPU
             data = ser.read(1)
             if data:
                 waiting = ser.in_waiting
@@ -233,6 +235,10 @@ class SerialStreamDriver(abc.ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    def progress(self) -> tuple[int, DriverState, int]:
+        """Cheap: (samples, state, lost samples): whether anything changed since a look."""
+        return self.samples, self._state, self.lost_samples
 
     def status(self) -> DriverStatus:
         age = None if self._last_sample_time is None else time.monotonic() - \

@@ -288,12 +288,14 @@ class CanServer:
         mot["fresh"] = fresh
         mot["fault"] = d.amplifier_fault
         self.segment.write("epos", epos)
-        self._write_cycle(now)
         for k in range(N_MOTORS):
             write_device(self.segment, device_slot(DeviceKind.EPOS, k), self.watch.health(k)
                          if self.active[k] else DeviceHealth.UNKNOWN,
                          int(self.watch.samples[k]), int(self.watch.lost[k]),
                          int(self.watch.last_ns[k]), float(self.watch.rate_hz[k]))
+        # the cycle record last: whoever sees cycle k (or its safe state) finds cycle k's
+        # device health (the unplug test read the health of the cycle before, once)
+        self._write_cycle(now)
 
     def _write_cycle(self, now_ns: int) -> None:
         cyc = np.zeros(1, CYCLE_DTYPE)[0]
@@ -344,8 +346,12 @@ class CanServer:
         self._write_cycle(time.monotonic_ns())
 
     def _command_wait(self, deadline: float | None) -> RingCommand | None:
-        """Actuator server: the newest command, waiting (lockstep) for this cycle's."""
+        """Actuator server: the newest command, waiting (lockstep) for this cycle's.  It
+        looks every 50 us (seed 4.5.2); in lockstep, while the controller computes, 10 times
+        per elapsed time, at most every ms (the 50-us polling cost the stand-in's processes
+        CPU they need)."""
         newest = None
+        t0 = time.monotonic()
         while True:
             self.driver.heartbeat()
             if self.check_estop():
@@ -368,7 +374,8 @@ class CanServer:
                         f"for cycle {self.cycle} within "
                         f"{self.config.lockstep_command_timeout_s:g} s"))
                 return newest
-            time.sleep(RING_POLL_S)
+            time.sleep(RING_POLL_S if not self.lockstep else
+                       min(1e-3, max(RING_POLL_S, 0.1 * (time.monotonic() - t0))))
 
     def _apply(self, cmd: RingCommand) -> None:
         c = cmd.command

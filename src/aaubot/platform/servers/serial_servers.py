@@ -62,6 +62,7 @@ def serial_timers(segment: Segment) -> dict:
 class _SerialServer:
     role: ServerRole
     loop_period_s = 0.001
+    REFRESH_S = 0.01  # full publication at least this often (ages, health, rates)
 
     def __init__(self, segment: Segment):
         self.segment = segment
@@ -96,10 +97,31 @@ class _SerialServer:
         rates[slot] = (t0, n0, rate)
         return rate
 
+    def progress(self) -> tuple:
+        """What the drivers have done (cheap); the records are rebuilt when it changes."""
+        raise NotImplementedError
+
+    def republish(self) -> None:
+        """The unchanged records written again (a publication without new data: a lockstep
+        CAN server counts publications, :meth:`CanServer._await_serial`)."""
+        raise NotImplementedError
+
     def run(self) -> None:
+        """Publish every ``loop_period_s``: the whole records when a driver's sample count or
+        state changed or ``REFRESH_S`` passed (health, rates), else the unchanged records
+        (rebuilding six devices' records at 1 kHz cost a third of a core: 24 ms CPU per
+        lockstep cycle of 79 ms)."""
         last_status = 0.0
+        last_full = 0.0
+        seen = None
         while not self._stop.is_set():
-            self.publish()
+            now = time.monotonic()
+            progress = self.progress()
+            if progress != seen or now - last_full >= self.REFRESH_S:
+                self.publish()
+                seen, last_full = progress, now
+            else:
+                self.republish()
             self.loops += 1
             self._rate_n += 1
             now = time.monotonic()
@@ -196,6 +218,12 @@ class FtsServer(_SerialServer):
                 foot["wrench"][3:] = w.moment_nm
         self.segment.write("fts", v)
 
+    def progress(self) -> tuple:
+        return tuple(d.progress() for d in self.drivers)
+
+    def republish(self) -> None:
+        self.segment.write("fts", self.value)
+
     def close(self) -> None:
         for d in self.drivers:  # all reader threads end together, then each port closes
             d.request_stop()
@@ -244,6 +272,12 @@ class ImuServer(_SerialServer):
         write_device(self.segment, slot, health, st.samples, st.lost_samples,
                      0 if r is None else int(r.received_s * 1e9),
                      self.device_rate(slot, st.samples))
+
+    def progress(self) -> tuple:
+        return self.driver.progress()
+
+    def republish(self) -> None:
+        self.segment.write("imu", self.value)
 
     def close(self) -> None:
         self.driver.stop()

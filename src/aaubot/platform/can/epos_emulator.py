@@ -69,7 +69,6 @@ from aaubot.robot.description import (
 )
 from aaubot.robot.joints import Joint
 from aaubot.robotio.interface import AmplifierMode
-from aaubot.sim import epos_regulator as _R
 
 log = logging.getLogger(__name__)
 
@@ -190,6 +189,7 @@ class SimpleMotorBackend:
 
     def __init__(self, joint: Joint, initial_angle_rad: float = 0.0,
                  load_inertia_kg_m2: float = 0.05):
+        from aaubot.sim import epos_regulator as _R
         from aaubot.sim.epos_regulator import EposRegulator
 
         spec = default_description().joint(joint)
@@ -218,6 +218,8 @@ class SimpleMotorBackend:
 
     def _load_demand(self, demand: AmplifierDemand) -> None:
         """The demand as the regulator's mode, set-point, gains and limit."""
+        from aaubot.sim import epos_regulator as _R  # numba: only where a backend runs
+
         x = self.regulator.x
         if not demand.enabled:
             mode = AmplifierMode.DISABLED
@@ -253,6 +255,7 @@ class SimpleMotorBackend:
         return self._settled
 
     def step(self, demand: AmplifierDemand) -> MotorSample:
+        from aaubot.sim import epos_regulator as _R
         from aaubot.sim.epos_regulator import _cycle
 
         if demand is self._last_demand and self._settled:

@@ -137,6 +137,14 @@ class _SerialServer:
         self._stop.set()
 
 
+def _start_driver(driver) -> DeviceError | None:
+    try:
+        driver.start()  # DeviceError names the port
+    except DeviceError as exc:
+        return exc
+    return None
+
+
 class FtsServer(_SerialServer):
     """Sensor server 2: the six FTS amplifiers (any order of ``ports``)."""
 
@@ -153,13 +161,18 @@ class FtsServer(_SerialServer):
         self.status(ServerState.STARTING)
         self.foot_max_age_s = foot_max_age_s
         self.calibration = calibration or ThreeBeamSensor().calibration()
-        self.drivers = []
+        self.drivers = [FtsAmplifierDriver(port, watchdog_timeout_s=watchdog_timeout_s,
+                                           give_up_after_s=give_up_after_s) for port in ports]
         try:
-            for port in ports:
-                d = FtsAmplifierDriver(port, watchdog_timeout_s=watchdog_timeout_s,
-                                       give_up_after_s=give_up_after_s)
-                d.start()  # DeviceError names the port
-                self.drivers.append(d)
+            # the six handshakes at once (each waits ~0.13 s for its amplifier's replies:
+            # 0.8 s one after the other); the first port's DeviceError in port order
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=max(1, len(self.drivers))) as pool:
+                errors = list(pool.map(_start_driver, self.drivers))
+            failed = [e for e in errors if e is not None]
+            if failed:
+                raise failed[0]
             self.slot_of = {}
             for d in self.drivers:
                 if d.spec is None:
@@ -283,6 +296,23 @@ class ImuServer(_SerialServer):
         self.driver.stop()
 
 
+AFTER_CAN_TIMEOUT_S = 300.0
+_AFTER_CAN_HELP = ("open the ports only once the platform's CAN server has configured and "
+                   "homed the amplifiers (started together with it: the imports overlap its "
+                   "start-up)")
+
+
+def can_server_up(seg: Segment) -> bool:
+    """The CAN server has configured (and homed) the amplifiers, or stopped trying."""
+    rec = seg.read("servers", ServerRole.CAN)
+    state = ServerState(int(rec["state"]))
+    if int(rec["pid"]) <= 0:
+        return False
+    return state is ServerState.STOPPED or (
+        state in (ServerState.RUNNING, ServerState.FAULT)
+        and b"starting" not in bytes(rec["message"]))
+
+
 def _serve(server_factory, role: ServerRole, what: str, args) -> int:
     logging.basicConfig(level=logging.ERROR, format=f"{what}: %(message)s")
     try:
@@ -290,6 +320,10 @@ def _serve(server_factory, role: ServerRole, what: str, args) -> int:
     except AaubotError as exc:
         print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
         return 2
+    if args.after_can:  # started with the CAN server: its ports only once it is up
+        deadline = time.monotonic() + AFTER_CAN_TIMEOUT_S
+        while not can_server_up(seg) and time.monotonic() < deadline:
+            time.sleep(0.02)
     try:
         server = server_factory(seg)
     except AaubotError as exc:
@@ -319,11 +353,18 @@ def main_fts(argv: list[str] | None = None) -> int:
     p.add_argument("--shm", required=True)
     p.add_argument("--fts", action="append", default=[], metavar="PATH",
                    help="serial device of one FTS amplifier (repeat; any order)")
+    p.add_argument("--after-can", action="store_true", help=_AFTER_CAN_HELP)
     args = p.parse_args(argv)
     if not args.fts:
         print("fts-server: error: no FTS device path (--fts PATH)", file=sys.stderr)
         return 2
-    return _serve(lambda seg: FtsServer(seg, args.fts, **serial_timers(seg)), ServerRole.RS485,
+    from aaubot.platform.calibration import ThreeBeamSensor
+    from aaubot.platform.serial import fts_layout, lorenz_driver  # noqa: F401 - imported
+    # (and the calibration computed) before `--after-can` waits: 0.8 s of the start-up
+
+    calibration = ThreeBeamSensor().calibration()
+    return _serve(lambda seg: FtsServer(seg, args.fts, calibration=calibration,
+                                        **serial_timers(seg)), ServerRole.RS485,
                   "fts-server", args)
 
 
@@ -331,7 +372,10 @@ def main_imu(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="aaubot-imu-server")
     p.add_argument("--shm", required=True)
     p.add_argument("--imu", required=True, metavar="PATH", help="serial device of the MTi")
+    p.add_argument("--after-can", action="store_true", help=_AFTER_CAN_HELP)
     args = p.parse_args(argv)
+    from aaubot.platform.serial import xsens_driver  # noqa: F401 - before the wait
+
     return _serve(lambda seg: ImuServer(seg, args.imu, **serial_timers(seg)), ServerRole.IMU,
                   "imu-server", args)
 

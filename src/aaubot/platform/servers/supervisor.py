@@ -163,11 +163,11 @@ class Platform:
         env = {TOKEN_ENV: hub_token} if hub_token else None
         self._spawn("CAN server", ServerRole.CAN, _python_module(
             "aaubot.platform.servers.can_server", *args), False, env_extra=env)
-        # the serial servers once the CAN server is homed and cycling: a stand-in robot's
-        # FTS and IMU emulators stream on its model clock, which stands until then (the
-        # robot's own devices stream anyway; their 5 s failure timer must not run out
-        # during the homing)
-        self._wait_running(config.start_timeout_s)
+        # the serial servers open their ports once the CAN server has homed and enabled
+        # (`--after-can`): a stand-in robot's FTS and IMU emulators stream on its model
+        # clock, which stands until then (the robot's own devices stream anyway; their 5 s
+        # failure timer must not run out during the homing).  Started now, their imports
+        # overlap the CAN server's start-up.
         self.fts_paths, self.imu_path = list(devices.fts), devices.imu
         self._start_serial_and_mirror(config, n)
 
@@ -213,15 +213,15 @@ class Platform:
         raise DeviceError(f"{child.name} stopped during start-up (exit {code}): {why}")
 
     def _start_serial_and_mirror(self, config, n: str) -> None:
-        """The RS485 (FTS) and IMU servers on their ports, the TCP mirror if asked, then
-        wait until every server runs (both start paths)."""
+        """The RS485 (FTS) and IMU servers on their ports (after the CAN server's start-up),
+        the TCP mirror if asked, then wait until every server runs."""
         if self.fts_paths:
             self._spawn("RS485 server", ServerRole.RS485, _python_module(
-                "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}",
+                "aaubot.platform.servers.serial_servers", "fts", f"--shm={n}", "--after-can",
                 *[f"--fts={p}" for p in self.fts_paths]), False)
         if self.imu_path:
             self._spawn("IMU server", ServerRole.IMU, _python_module(
-                "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}",
+                "aaubot.platform.servers.serial_servers", "imu", f"--shm={n}", "--after-can",
                 f"--imu={self.imu_path}"), False)
         if config.mirror_port is not None:
             mirror = self._spawn("mirror", ServerRole.MIRROR, _python_module(

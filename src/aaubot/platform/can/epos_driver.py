@@ -237,6 +237,7 @@ class EposDriver:
         self.heartbeats_sent = 0
         self._heartbeat_t: float | None = None  # None: not producing yet
         self._heartbeat_lock = threading.Lock()
+        self._startup_helper: tuple[threading.Thread, threading.Event] | None = None
         self.unknown_cob_ids: dict[int, int] = {}
         self.records: list[CycleRecord] = []
         self.cycle_index = 0
@@ -461,18 +462,35 @@ class EposDriver:
         """NMT start, then shutdown -> enable operation through the control word PDO, and
         check every statusword by SDO.  Raises :class:`DeviceError` if one stays off."""
         self._check_not_safe()
-        self._heartbeat_t = -math.inf  # produce from now on (the consumers start with it)
-        # start-up is SDO traffic of unknown length (a loaded host, a slow node): a helper
-        # thread keeps the heartbeat until start() returns; then the cycle thread owns it
-        done = threading.Event()
-        helper = threading.Thread(target=self._startup_heartbeat, args=(done,), daemon=True,
-                                  name="epos-heartbeat-startup")
-        helper.start()
+        self.begin_startup_heartbeat()
         try:
             self._start_enable()
         finally:
-            done.set()
-            helper.join(1.0)
+            self._end_startup_heartbeat()
+
+    def begin_startup_heartbeat(self) -> None:
+        """Produce the heartbeat from now on (the consumers start with it).  Start-up is SDO
+        traffic of unknown length (a loaded host, a slow node): a helper thread keeps the
+        heartbeat until :meth:`start` returns; then the cycle thread owns it.  A real-time
+        master calls this before :meth:`configure` too (the CAN server does): amplifiers
+        that a master before it left consuming its heartbeat (a platform restarted on
+        them) would otherwise time out during the configuration and homing and send EMCY
+        0x8130 (life guard) to this driver."""
+        if self._startup_helper is not None:
+            return
+        if self._heartbeat_t is None:
+            self._heartbeat_t = -math.inf
+        done = threading.Event()
+        helper = threading.Thread(target=self._startup_heartbeat, args=(done,), daemon=True,
+                                  name="epos-heartbeat-startup")
+        self._startup_helper = (helper, done)
+        helper.start()
+
+    def _end_startup_heartbeat(self) -> None:
+        pair, self._startup_helper = self._startup_helper, None
+        if pair is not None:
+            pair[1].set()
+            pair[0].join(1.0)
 
     def _startup_heartbeat(self, done: threading.Event) -> None:
         period = self.config.heartbeat_producer_ms / 1000.0
@@ -906,6 +924,7 @@ class EposDriver:
         PDOs after this; an NMT "enter pre-operational" would only race the control word,
         which as a PDO a pre-operational node ignores, firmware specification 11.3).  The
         buses' ``shutdown()`` must let the frame out (a hub client drains its queue)."""
+        self._end_startup_heartbeat()  # (configured, never started)
         for link in self.links.values():
             if not link.bus_off:
                 try:

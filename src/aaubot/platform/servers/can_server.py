@@ -191,7 +191,10 @@ class CanServer:
 
     # ---- start-up ----------------------------------------------------------------------
     def start(self) -> None:
-        """Configure every amplifier by SDO and enable them (DeviceError names the node)."""
+        """Configure every amplifier by SDO and enable them (DeviceError names the node);
+        the master's heartbeat runs from the first frame on (a restart on amplifiers that
+        still consume the previous master's heartbeat)."""
+        self.driver.begin_startup_heartbeat()
         self.driver.configure()
         if self.home:
             self._home()

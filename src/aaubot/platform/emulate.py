@@ -8,7 +8,7 @@ memory, so ``platform up`` / ``probe`` on its device file run exactly the hardwa
 At power-up it behaves like the robot (:mod:`aaubot.platform.servers.powerup`): the
 encoders count from 0 at a non-zero pose, the potentiometers have a hidden zero offset and
 gain error per joint, noise and an optional drift.  The virtual robot advances one control
-period per SYNC on the buses (as in the in-segment emulation): it stands still until a
+period per SYNC on the buses (lockstep with the drivers): it stands still until a
 CAN server cycles.
 
 ``--devices-file F`` (JSON, mode 0600) gets the device arguments a platform needs:

@@ -97,8 +97,8 @@ def plan_from_flags(flags: np.void) -> PdoPlan:
 
 @dataclass(frozen=True)
 class CanServerConfig:
-    # lockstep: how long a cycle waits for TxPDOs; the emulation answers a SYNC only once
-    # the serial servers published its frames (emulation.SERIAL_WAIT_S = 1 s at most)
+    # lockstep: how long a cycle waits for TxPDOs; a stand-in answers a SYNC only once the
+    # serial drivers have read its frames (emulation.SERIAL_WAIT_S = 1 s at most)
     lockstep_read_window_s: float = 2.0
     emulated_read_window_s: float = 0.25  # emulation without lockstep (`platform up`)
     lockstep_command_timeout_s: float = 5.0  # lockstep: controller silent -> safe state

@@ -3,9 +3,9 @@
 ``<interface>:<channel>`` for any python-can interface, e.g. ``pcan:PCAN_USBBUS1`` (the
 seed's PEAK adapters), ``socketcan:can0``, ``virtual:aaubot-1`` (python-can's in-process
 bus: both ends must live in one process), or ``hub:127.0.0.1:<port>/<bus>`` for bus
-``<bus>`` of the multi-process loopback hub (:mod:`aaubot.platform.can.hub`; the
-emulation process hosts it with ``--can-hub``).  The hub is also a python-can interface
-of its own, ``aaubot-hub`` (registered at import here and as the ``can.interface`` entry
+``<bus>`` of the multi-process loopback hub (:mod:`aaubot.platform.can.hub`; the stand-in
+robot, ``aaubot platform emulate``, hosts it).  The hub is also a python-can interface of its
+own, ``aaubot-hub`` (registered at import here and as the ``can.interface`` entry
 point of the package): ``aaubot-hub:127.0.0.1:<port>/<bus>`` opens it through
 ``can.Bus(interface="aaubot-hub", channel="<port>/<bus>")``, the call that opens
 ``pcan:PCAN_USBBUS1`` (the stand-in robot of ``platform emulate`` writes these specs).

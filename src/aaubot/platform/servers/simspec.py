@@ -1,10 +1,11 @@
-"""The emulated robot's configuration, serialised for the emulation process.
+"""The emulated robot's configuration, serialised for the stand-in robot process.
 
 A walk configures its virtual robot with a :class:`~aaubot.sim.robot.SimConfig` (seed,
 noise, amplifier parameters, servo, model variant), optionally a modified
 :class:`~aaubot.robot.description.RobotDescription` (``--set sim.mass_scale=...``) and the
-floor friction.  :class:`SimSpec` carries all three to the emulation process as JSON, so
-the robot behind the platform is the robot the in-process run simulates.
+floor friction.  :class:`SimSpec` carries all three to the stand-in (``platform emulate
+--sim-spec``) as JSON, so the robot behind the platform is the robot the in-process run
+simulates.
 
 The codec is generic over frozen dataclasses: fields are written by name and read back
 with their type hints (nested dataclasses, Enums, ``X | None``, ``tuple[T, ...]``, fixed

@@ -248,7 +248,7 @@ class ImuServer(_SerialServer):
     """Sensor server 3: the Xsens MTi (the seed's unfinished part, 4.4)."""
 
     role = ServerRole.IMU
-    loop_period_s = 0.002
+    loop_period_s = 0.001  # (2 ms before: a lockstep cycle waits for two publications)
 
     def __init__(self, segment: Segment, port: str, watchdog_timeout_s: float = 0.05,
                  give_up_after_s: float = 5.0, foot_max_age_s: float | None = None):

@@ -25,7 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aaubot.errors import ConfigError, DeviceError
-from aaubot.platform.shm.layout import Measurement, Segment, ServerRole, ServerState
+from aaubot.platform.shm.layout import (
+    SAFE_STATE_REASONS,
+    Measurement,
+    Segment,
+    ServerRole,
+    ServerState,
+)
 from aaubot.platform.shm.ring import CommandRingWriter
 from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
@@ -39,9 +45,7 @@ from aaubot.robotio.interface import (
 )
 
 __all__ = ["ShmRobotIO", "attach_platform", "open_platform", "snapshot_from_records",
-           "FIRST_MOTOR_OF_JOINT", "PlatformConfig", "CAN_TRANSPORTS"]
-
-CAN_TRANSPORTS = ("inprocess", "hub")
+           "FIRST_MOTOR_OF_JOINT", "PlatformConfig"]
 
 FIRST_MOTOR_OF_JOINT = np.full(N_JOINTS, -1)
 """Motor index whose encoder/potentiometer gives each joint's reading (unit 1, Table K.1);
@@ -50,6 +54,7 @@ for _m in MOTORS_BY_INDEX:
     if _m.unit == 1:
         FIRST_MOTOR_OF_JOINT[_m.joint.index] = _m.index
 _JOINT_HAS_MOTOR = FIRST_MOTOR_OF_JOINT >= 0
+_ENCODER_POTENTIOMETER = SAFE_STATE_REASONS.index("encoder_potentiometer")
 _NAN3 = np.full(3, math.nan)
 
 
@@ -100,6 +105,9 @@ def snapshot_from_records(flags: np.void, cycle: np.void, epos: np.void, fts: np
                     and fts["foot"]["valid"].all()),
         "imu": bool(enable[Measurement.IMU] and imu["valid"]),
         "safe_state": bool(cycle["safe_state"]),
+        # False: the platform's encoder-potentiometer watch put it into its safe state
+        "encoder_potentiometer": not (bool(cycle["safe_state"]) and int(cycle["fault"])
+                                      == _ENCODER_POTENTIOMETER),
     }
     return SensorSnapshot(
         time_s=float(cycle["time_s"]), sequence=int(cycle["cycle"]),
@@ -148,21 +156,31 @@ class ShmRobotIO(RobotIO):
     def cycle(self) -> int:
         return int(self.segment.read("cycle")["cycle"])
 
-    def _wait_cycle_after(self, cycle: int, timeout_s: float) -> np.void:
-        deadline = time.monotonic() + timeout_s
+    def _wait_cycle_after(self, cycle: int, timeout_s: float,
+                          in_safe_state: bool = False) -> np.void | None:
+        """The cycle record once it is past ``cycle``.  In the platform's safe state (no
+        more cycles) DeviceError, or with ``in_safe_state`` None after one period."""
+        t0 = time.monotonic()
+        deadline = t0 + timeout_s
         rec = self.segment.record("cycle")
         while True:
             value, _ = rec.read()
             if int(value["cycle"]) > cycle:
                 return value
             if value["safe_state"]:
+                if in_safe_state:
+                    time.sleep(self.control_period_s)
+                    return None
                 raise DeviceError(f"platform in its safe state: {self.fault_message()}")
             if time.monotonic() > deadline:
                 can = self.segment.read("servers", ServerRole.CAN)
                 raise DeviceError(f"no driver cycle after {cycle} within {timeout_s:g} s (CAN "
                                   f"server {ServerState(int(can['state'])).name.lower()}: "
                                   f"{bytes(can['message']).decode(errors='replace')})")
-            time.sleep(20e-6)
+            # 20 us while a real-time cycle is due; a longer wait (a lockstep stand-in)
+            # looks 10 times per elapsed time, at most every ms: the spinning took 11 ms
+            # CPU per 79-ms lockstep cycle from the processes that do the work
+            time.sleep(min(1e-3, max(20e-6, 0.1 * (time.monotonic() - t0))))
 
     def fault_message(self) -> str:
         can = self.segment.read("servers", ServerRole.CAN)
@@ -215,8 +233,16 @@ class ShmRobotIO(RobotIO):
         self.segment.write("estop_request", rec, 1)
 
     def step(self) -> None:
-        """Wait for the drivers' next cycle (its readings are then in the segment)."""
-        self._wait_cycle_after(self._last_cycle, self.step_timeout_s)
+        """Wait for the drivers' next cycle (its readings are then in the segment).  In the
+        platform's safe state (amplifiers off, no more cycles) it returns after one period:
+        the next :meth:`read` gives the last cycle again, flagged ``valid["safe_state"]``
+        (and ``valid["encoder_potentiometer"]`` False if the watch tripped), so the
+        controller's supervisor trips and the loop ends in its own time.  DeviceError when
+        the drivers stop cycling otherwise (``step_timeout_s``)."""
+        if self._wait_cycle_after(self._last_cycle, self.step_timeout_s,
+                                  in_safe_state=True) is None:
+            self._report(ServerState.RUNNING, "platform in its safe state")
+            return
         self._last_cycle = self.cycle
         self._report(ServerState.RUNNING, "running")
 
@@ -242,41 +268,35 @@ class PlatformConfig:
     # bus budget starts from; commands set each motor's mode (P1)
     mode: AmplifierMode = AmplifierMode.POSITION
     plan: str = "seed"  # TxPDO plan preset
-    lockstep: bool = True  # emulation: the controller's command gates every cycle
+    lockstep: bool = True  # stand-in: the controller's command gates every cycle
     mirror_port: int | None = None  # TCP mirror on 127.0.0.1 (None: no mirror; 0: any)
-    seed: int = 0  # virtual robot noise seed
-    q0_deg: tuple[float, ...] | None = None  # initial pose (19 joint angles, deg)
+    seed: int = 0  # the stand-in's virtual robot noise seed
+    q0_deg: tuple[float, ...] | None = None  # the stand-in's initial pose (19 angles, deg)
     enable: tuple[Measurement, ...] = tuple(Measurement)
     start_timeout_s: float = 60.0
-    # emulation: "inprocess" = CAN server inside the emulation process on python-can
-    # virtual buses (M4); "hub" = CAN server in its own process on the loopback CAN hub
-    can_transport: str = "hub"
-    # the emulated robot (aaubot.platform.servers.simspec.SimSpec: the run's SimConfig,
+    # the stand-in's robot (aaubot.platform.servers.simspec.SimSpec: the run's SimConfig,
     # description, floor friction); None: SimConfig(period_s, seed)
     sim: object | None = None
     # the amplifiers' SDO commissioning (aaubot.platform.can.commissioning.Commissioning);
     # None: from ``sim``'s amplifier config if given, else seed Table 7.1 / V2 / 2000 qc
     commissioning: object | None = None
 
-    def __post_init__(self) -> None:
-        if self.can_transport not in CAN_TRANSPORTS:
-            raise ConfigError(f"can_transport {self.can_transport!r}: expected one of "
-                              f"{', '.join(CAN_TRANSPORTS)}")
-
 
 def open_platform(emulate: bool = True, config: PlatformConfig | None = None):
-    """Start the platform (emulated devices, drivers, servers) and return
-    ``(robot_io, handle)``: a :class:`ShmRobotIO` and the
-    :class:`~aaubot.platform.servers.supervisor.Platform` that owns the processes.
+    """Start the stand-in robot and the platform on its devices (the hardware path,
+    :class:`~aaubot.platform.standin.EmulatedPlatform`; its encoders count from joint zero
+    and are taken as homed, so a run compares with the in-process robot) and return
+    ``(robot_io, handle)``: a :class:`ShmRobotIO` and the handle that owns the processes.
     ``handle.close()`` (after ``robot_io.close()``) shuts everything down with the
-    amplifiers disabled and returns the shutdown report."""
+    amplifiers disabled and returns the shutdown report; ``handle.emulation()`` gives the
+    stand-in's view (ground truth, power stages)."""
     if not emulate:
         raise ConfigError("no robot hardware here: open_platform(emulate=True) only; on the "
                           "robot, start `aaubot platform up` with device paths and attach "
                           "with ShmRobotIO(Segment.attach(name))")
-    from aaubot.platform.servers.supervisor import Platform
+    from aaubot.platform.standin import EmulatedPlatform
 
-    handle = Platform.start_emulated(config or PlatformConfig())
+    handle = EmulatedPlatform.start(config or PlatformConfig(), ideal=True)
     try:
         io = ShmRobotIO(Segment.attach(handle.name))
     except BaseException:

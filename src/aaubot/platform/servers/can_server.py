@@ -25,10 +25,11 @@ in every wait; the driver then sends "quick stop" on all five buses at once and 
 (``estop_state`` record, ``cycle.safe_state``).
 
 Real time: one cycle per period on the monotonic clock; the command deadline leaves the
-command frames their bus time (``driver.command_reserve_s``).  Lockstep (emulation with
-a controller attached): no clock; the actuator server waits until the controller's
-command for this cycle is in the ring, and the read window is wide (a slow emulation
-is not a lost sample).
+command frames their bus time (``driver.command_reserve_s``).  Lockstep (``--lockstep``, a
+stand-in robot with a controller attached): no clock; the actuator server waits until the
+controller's command for this cycle is in the ring, the read window is wide (a slow
+stand-in is not a lost sample), and a cycle is published once the serial servers have
+published twice after the amplifiers' answers (:meth:`CanServer._await_serial`).
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ from aaubot.platform.shm.layout import (
     ESTOP_SOURCE_NAMES,
     ESTOP_SOURCES,
     ESTOP_STATE_DTYPE,
+    SAFE_STATE_REASONS,
     SERVER_DTYPE,
     DeviceHealth,
     DeviceKind,
@@ -80,6 +82,8 @@ _SEED_TO_CAN = {Measurement.ENCODER: CanMeasurement.POSITION,
                 Measurement.CURRENT: CanMeasurement.CURRENT,
                 Measurement.POTENTIOMETER: CanMeasurement.ABSOLUTE}
 RING_POLL_S = 50e-6  # seed 4.5.2: "sleeps for 50 us"
+SERIAL_CATCH_UP_S = 1.0
+"""Lockstep: how long a cycle waits for the serial servers' next two publications."""
 
 
 def plan_from_flags(flags: np.void) -> PdoPlan:
@@ -93,8 +97,8 @@ def plan_from_flags(flags: np.void) -> PdoPlan:
 
 @dataclass(frozen=True)
 class CanServerConfig:
-    # lockstep: how long a cycle waits for TxPDOs; the emulation answers a SYNC only once
-    # the serial servers published its frames (emulation.SERIAL_WAIT_S = 1 s at most)
+    # lockstep: how long a cycle waits for TxPDOs; a stand-in answers a SYNC only once the
+    # serial drivers have read its frames (emulation.SERIAL_WAIT_S = 1 s at most)
     lockstep_read_window_s: float = 2.0
     emulated_read_window_s: float = 0.25  # emulation without lockstep (`platform up`)
     lockstep_command_timeout_s: float = 5.0  # lockstep: controller silent -> safe state
@@ -107,26 +111,31 @@ class CanServer:
 
     def __init__(self, segment: Segment, buses: dict[int, can.BusABC],
                  config: CanServerConfig | None = None, commissioning=None,
-                 robot_config=None, home: bool = False, read_window_s: float | None = None):
+                 robot_config=None, home: bool = False, read_window_s: float | None = None,
+                 encoders_homed: bool = False):
         """``robot_config``: a :class:`~aaubot.platform.config.RobotConfig` (potentiometer
         calibration of the published absolute angles, homing and watch settings);
         ``home``: home the encoders from the potentiometers at start-up and watch them
         while running (the robot; :mod:`aaubot.platform.homing`, :mod:`.watch`);
         ``read_window_s``: how long a cycle waits for its TxPDOs (default: the bus time of
-        real amplifiers; a slow transport such as the loopback hub needs more)."""
+        real amplifiers; a slow transport such as the loopback hub needs more);
+        ``encoders_homed``: without ``home``, take the amplifiers' position counters as
+        joint angles (homed before, the amplifiers not power-cycled since; a stand-in whose
+        encoders count from joint zero): the homing record says homed, source ideal."""
         self.segment = segment
         self.config = config or CanServerConfig()
         self.robot_config = robot_config
         self.home = home
+        self.encoders_homed = encoders_homed and not home
         self.homing = None
         self.pot_watch = None  # the encoder-potentiometer watch (homed platforms)
         self.watch_trip = None
         flags = segment.read("flags")
         self.lockstep = bool(flags["lockstep"])
-        # Emulated devices answer when the emulation gets to it, not within the bus time
-        # of real amplifiers: with them a cycle waits for its TxPDOs (wide read window)
-        # and the rate is what the emulation sustains, <= 1 / period (M6).
-        self.wide_window = self.lockstep or bool(flags["emulate"])
+        # A stand-in's devices answer when its emulation gets to it, not within the bus
+        # time of real amplifiers: with a given read window (or in lockstep) a cycle waits
+        # for its TxPDOs and the rate is what the stand-in sustains, <= 1 / period (M6).
+        self.wide_window = self.lockstep
         self.plan = plan_from_flags(flags)
         self.period_s = segment.period_s
         self.read_window_s = self.config.lockstep_read_window_s if self.lockstep else \
@@ -182,7 +191,10 @@ class CanServer:
 
     # ---- start-up ----------------------------------------------------------------------
     def start(self) -> None:
-        """Configure every amplifier by SDO and enable them (DeviceError names the node)."""
+        """Configure every amplifier by SDO and enable them (DeviceError names the node);
+        the master's heartbeat runs from the first frame on (a restart on amplifiers that
+        still consume the previous master's heartbeat)."""
+        self.driver.begin_startup_heartbeat()
         self.driver.configure()
         if self.home:
             self._home()
@@ -229,21 +241,21 @@ class CanServer:
         self.segment.write("homing", rec)
 
     def _write_homing_ideal(self) -> None:
-        """Without homing: the emulated encoders count from joint zero (the in-segment
-        emulation, ideal homing) -- homed; otherwise (real amplifiers) not homed."""
-        flags = self.segment.read("flags")
+        """Without homing: with ``encoders_homed`` the position counters are the joint
+        angles -- homed (source ideal); otherwise not homed."""
         q = np.full(19, np.nan)
-        if flags["emulate"]:
+        if self.encoders_homed:
             for m in self.driver.motors:
                 if m.unit == 1:
                     q[m.joint.index] = _UNITS[m.index].position_rad(
                         int(self.driver.position_qc[m.index]))
             self._write_homing(True, q, "", {})
         else:
-            self._write_homing(False, q, "not homed: the CAN server ran without --home", {})
+            self._write_homing(False, q, "not homed: the CAN server ran without --home "
+                                         "or --encoders-homed", {})
 
-    def _watch(self) -> None:
-        trip = self.pot_watch.update(self.driver.position_qc, self.driver.pot_mv)
+    def _watch(self, fresh: np.ndarray) -> None:
+        trip = self.pot_watch.update(self.driver.position_qc, self.driver.pot_mv, fresh)
         if trip is None or self.watch_trip is not None:
             return
         self.watch_trip = trip
@@ -279,12 +291,14 @@ class CanServer:
         mot["fresh"] = fresh
         mot["fault"] = d.amplifier_fault
         self.segment.write("epos", epos)
-        self._write_cycle(now)
         for k in range(N_MOTORS):
             write_device(self.segment, device_slot(DeviceKind.EPOS, k), self.watch.health(k)
                          if self.active[k] else DeviceHealth.UNKNOWN,
                          int(self.watch.samples[k]), int(self.watch.lost[k]),
                          int(self.watch.last_ns[k]), float(self.watch.rate_hz[k]))
+        # the cycle record last: whoever sees cycle k (or its safe state) finds cycle k's
+        # device health (the unplug test read the health of the cycle before, once)
+        self._write_cycle(now)
 
     def _write_cycle(self, now_ns: int) -> None:
         cyc = np.zeros(1, CYCLE_DTYPE)[0]
@@ -295,6 +309,10 @@ class CanServer:
         cyc["lockstep"] = self.lockstep
         cyc["safe_state"] = self.driver.safe or self.driver.estop is not None
         cyc["mode"] = int(self.plan.position_mode)  # per-motor modes: the command ring
+        if self.driver.safe and self.driver.faults:
+            cyc["fault"] = SAFE_STATE_REASONS.index(self.driver.faults[0].reason.value)
+        elif self.driver.estop is not None:
+            cyc["fault"] = SAFE_STATE_REASONS.index(FaultReason.EMERGENCY_STOP.value)
         if self.driver.estop is not None and not self.driver.safe:
             self._status(f"EMERGENCY STOP: {self.driver.estop}")
         elif cyc["safe_state"] and self.driver.faults:
@@ -331,8 +349,12 @@ class CanServer:
         self._write_cycle(time.monotonic_ns())
 
     def _command_wait(self, deadline: float | None) -> RingCommand | None:
-        """Actuator server: the newest command, waiting (lockstep) for this cycle's."""
+        """Actuator server: the newest command, waiting (lockstep) for this cycle's.  It
+        looks every 50 us (seed 4.5.2); in lockstep, while the controller computes, 10 times
+        per elapsed time, at most every ms (the 50-us polling cost the stand-in's processes
+        CPU they need)."""
         newest = None
+        t0 = time.monotonic()
         while True:
             self.driver.heartbeat()
             if self.check_estop():
@@ -355,7 +377,8 @@ class CanServer:
                         f"for cycle {self.cycle} within "
                         f"{self.config.lockstep_command_timeout_s:g} s"))
                 return newest
-            time.sleep(RING_POLL_S)
+            time.sleep(RING_POLL_S if not self.lockstep else
+                       min(1e-3, max(RING_POLL_S, 0.1 * (time.monotonic() - t0))))
 
     def _apply(self, cmd: RingCommand) -> None:
         c = cmd.command
@@ -393,9 +416,11 @@ class CanServer:
             max(0.0, d.read_deadline - d.clock())
         d.wait_samples(window)
         record = d.end_cycle()
+        if self.lockstep:
+            self._await_serial()
         self._publish(record)
         if self.pot_watch is not None and not d.safe and d.estop is None:
-            self._watch()
+            self._watch(record.fresh)
         problems = platform_problems(self.segment, (DeviceKind.FTS, DeviceKind.IMU))
         if problems and not d.safe:
             d.enter_safe_state(DriverFault(FaultReason.DEVICE_SILENT,
@@ -430,6 +455,25 @@ class CanServer:
         if d.safe or d.estop is not None:
             self._write_cycle(time.monotonic_ns())
         self._count_rate()
+
+    def _await_serial(self) -> None:
+        """Lockstep: before the cycle is published, every running serial server publishes
+        twice more, so what the FTS amplifiers and the IMU had sent when the amplifiers
+        answered the SYNC is in the snapshot of this cycle (a stand-in robot writes its
+        serial frames of the cycle before it answers; docs/platform.md)."""
+        pending = []
+        for role, block in ((ServerRole.RS485, "fts"), (ServerRole.IMU, "imu")):
+            st = self.segment.read("servers", role)
+            if int(st["pid"]) and int(st["state"]) == int(ServerState.RUNNING):
+                rec = self.segment.record(block)
+                seq = rec.sequence
+                pending.append((rec, (seq + 1) // 2 * 2 + 4))  # two whole writes from now
+        deadline = time.monotonic() + SERIAL_CATCH_UP_S
+        while pending and time.monotonic() < deadline:
+            pending = [(r, want) for r, want in pending if r.sequence < want]
+            if pending:
+                self.driver.heartbeat()
+                time.sleep(RING_POLL_S)
 
     def _count_rate(self) -> None:
         self._rate_n += 1
@@ -511,6 +555,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--home", action="store_true",
                    help="home the encoders from the potentiometers before enabling, and "
                         "watch encoder against potentiometer while running")
+    p.add_argument("--encoders-homed", action="store_true",
+                   help="without --home: the amplifiers' position counters already hold the "
+                        "joint angles (homed before, not power-cycled since)")
     p.add_argument("--command-timeout-s", type=float, default=None, metavar="S",
                    help="lockstep: how long a cycle waits for the attached controller's "
                         "command before the safe state (default 5)")
@@ -537,7 +584,8 @@ def main(argv: list[str] | None = None) -> int:
         server = CanServer(seg, buses, config, commissioning=None if args.commissioning is None
                            else Commissioning.from_json(args.commissioning),
                            robot_config=robot_config, home=args.home,
-                           read_window_s=args.read_window_s)
+                           read_window_s=args.read_window_s,
+                           encoders_homed=args.encoders_homed)
         server.start()
     except AaubotError as exc:
         print(f"can-server: error: {exc}", file=sys.stderr, flush=True)

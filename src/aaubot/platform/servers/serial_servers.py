@@ -54,18 +54,15 @@ def serial_timers(segment: Segment) -> dict:
     2 s and the foot wrench takes the newest frames whatever their age.  An unplugged
     port is DISCONNECTED at once in every case."""
     flags = segment.read("flags")
-    if flags["lockstep"]:  # a stand-in robot on device arguments, too (`up --lockstep`)
+    if flags["lockstep"]:  # a stand-in robot (`up --lockstep`, `--emulate` walks)
         return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
-    if not flags["emulate"]:
-        return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
-    if flags["lockstep"]:
-        return {"watchdog_timeout_s": 2.0, "give_up_after_s": 30.0, "foot_max_age_s": None}
-    return {"watchdog_timeout_s": 0.05, "give_up_after_s": 30.0, "foot_max_age_s": 0.05}
+    return {"watchdog_timeout_s": 0.05, "give_up_after_s": 5.0, "foot_max_age_s": 0.05}
 
 
 class _SerialServer:
     role: ServerRole
     loop_period_s = 0.001
+    REFRESH_S = 0.01  # full publication at least this often (ages, health, rates)
 
     def __init__(self, segment: Segment):
         self.segment = segment
@@ -100,10 +97,31 @@ class _SerialServer:
         rates[slot] = (t0, n0, rate)
         return rate
 
+    def progress(self) -> tuple:
+        """What the drivers have done (cheap); the records are rebuilt when it changes."""
+        raise NotImplementedError
+
+    def republish(self) -> None:
+        """The unchanged records written again (a publication without new data: a lockstep
+        CAN server counts publications, :meth:`CanServer._await_serial`)."""
+        raise NotImplementedError
+
     def run(self) -> None:
+        """Publish every ``loop_period_s``: the whole records when a driver's sample count or
+        state changed or ``REFRESH_S`` passed (health, rates), else the unchanged records
+        (rebuilding six devices' records at 1 kHz cost a third of a core: 24 ms CPU per
+        lockstep cycle of 79 ms)."""
         last_status = 0.0
+        last_full = 0.0
+        seen = None
         while not self._stop.is_set():
-            self.publish()
+            now = time.monotonic()
+            progress = self.progress()
+            if progress != seen or now - last_full >= self.REFRESH_S:
+                self.publish()
+                seen, last_full = progress, now
+            else:
+                self.republish()
             self.loops += 1
             self._rate_n += 1
             now = time.monotonic()
@@ -117,6 +135,14 @@ class _SerialServer:
 
     def stop(self) -> None:
         self._stop.set()
+
+
+def _start_driver(driver) -> DeviceError | None:
+    try:
+        driver.start()  # DeviceError names the port
+    except DeviceError as exc:
+        return exc
+    return None
 
 
 class FtsServer(_SerialServer):
@@ -135,13 +161,18 @@ class FtsServer(_SerialServer):
         self.status(ServerState.STARTING)
         self.foot_max_age_s = foot_max_age_s
         self.calibration = calibration or ThreeBeamSensor().calibration()
-        self.drivers = []
+        self.drivers = [FtsAmplifierDriver(port, watchdog_timeout_s=watchdog_timeout_s,
+                                           give_up_after_s=give_up_after_s) for port in ports]
         try:
-            for port in ports:
-                d = FtsAmplifierDriver(port, watchdog_timeout_s=watchdog_timeout_s,
-                                       give_up_after_s=give_up_after_s)
-                d.start()  # DeviceError names the port
-                self.drivers.append(d)
+            # the six handshakes at once (each waits ~0.13 s for its amplifier's replies:
+            # 0.8 s one after the other); the first port's DeviceError in port order
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=max(1, len(self.drivers))) as pool:
+                errors = list(pool.map(_start_driver, self.drivers))
+            failed = [e for e in errors if e is not None]
+            if failed:
+                raise failed[0]
             self.slot_of = {}
             for d in self.drivers:
                 if d.spec is None:
@@ -200,6 +231,12 @@ class FtsServer(_SerialServer):
                 foot["wrench"][3:] = w.moment_nm
         self.segment.write("fts", v)
 
+    def progress(self) -> tuple:
+        return tuple(d.progress() for d in self.drivers)
+
+    def republish(self) -> None:
+        self.segment.write("fts", self.value)
+
     def close(self) -> None:
         for d in self.drivers:  # all reader threads end together, then each port closes
             d.request_stop()
@@ -211,7 +248,7 @@ class ImuServer(_SerialServer):
     """Sensor server 3: the Xsens MTi (the seed's unfinished part, 4.4)."""
 
     role = ServerRole.IMU
-    loop_period_s = 0.002
+    loop_period_s = 0.001  # (2 ms before: a lockstep cycle waits for two publications)
 
     def __init__(self, segment: Segment, port: str, watchdog_timeout_s: float = 0.05,
                  give_up_after_s: float = 5.0, foot_max_age_s: float | None = None):
@@ -249,8 +286,31 @@ class ImuServer(_SerialServer):
                      0 if r is None else int(r.received_s * 1e9),
                      self.device_rate(slot, st.samples))
 
+    def progress(self) -> tuple:
+        return self.driver.progress()
+
+    def republish(self) -> None:
+        self.segment.write("imu", self.value)
+
     def close(self) -> None:
         self.driver.stop()
+
+
+AFTER_CAN_TIMEOUT_S = 300.0
+_AFTER_CAN_HELP = ("open the ports only once the platform's CAN server has configured and "
+                   "homed the amplifiers (started together with it: the imports overlap its "
+                   "start-up)")
+
+
+def can_server_up(seg: Segment) -> bool:
+    """The CAN server has configured (and homed) the amplifiers, or stopped trying."""
+    rec = seg.read("servers", ServerRole.CAN)
+    state = ServerState(int(rec["state"]))
+    if int(rec["pid"]) <= 0:
+        return False
+    return state is ServerState.STOPPED or (
+        state in (ServerState.RUNNING, ServerState.FAULT)
+        and b"starting" not in bytes(rec["message"]))
 
 
 def _serve(server_factory, role: ServerRole, what: str, args) -> int:
@@ -260,6 +320,10 @@ def _serve(server_factory, role: ServerRole, what: str, args) -> int:
     except AaubotError as exc:
         print(f"{what}: error: {exc}", file=sys.stderr, flush=True)
         return 2
+    if args.after_can:  # started with the CAN server: its ports only once it is up
+        deadline = time.monotonic() + AFTER_CAN_TIMEOUT_S
+        while not can_server_up(seg) and time.monotonic() < deadline:
+            time.sleep(0.02)
     try:
         server = server_factory(seg)
     except AaubotError as exc:
@@ -289,11 +353,18 @@ def main_fts(argv: list[str] | None = None) -> int:
     p.add_argument("--shm", required=True)
     p.add_argument("--fts", action="append", default=[], metavar="PATH",
                    help="serial device of one FTS amplifier (repeat; any order)")
+    p.add_argument("--after-can", action="store_true", help=_AFTER_CAN_HELP)
     args = p.parse_args(argv)
     if not args.fts:
         print("fts-server: error: no FTS device path (--fts PATH)", file=sys.stderr)
         return 2
-    return _serve(lambda seg: FtsServer(seg, args.fts, **serial_timers(seg)), ServerRole.RS485,
+    from aaubot.platform.calibration import ThreeBeamSensor
+    from aaubot.platform.serial import fts_layout, lorenz_driver  # noqa: F401 - imported
+    # (and the calibration computed) before `--after-can` waits: 0.8 s of the start-up
+
+    calibration = ThreeBeamSensor().calibration()
+    return _serve(lambda seg: FtsServer(seg, args.fts, calibration=calibration,
+                                        **serial_timers(seg)), ServerRole.RS485,
                   "fts-server", args)
 
 
@@ -301,7 +372,10 @@ def main_imu(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="aaubot-imu-server")
     p.add_argument("--shm", required=True)
     p.add_argument("--imu", required=True, metavar="PATH", help="serial device of the MTi")
+    p.add_argument("--after-can", action="store_true", help=_AFTER_CAN_HELP)
     args = p.parse_args(argv)
+    from aaubot.platform.serial import xsens_driver  # noqa: F401 - before the wait
+
     return _serve(lambda seg: ImuServer(seg, args.imu, **serial_timers(seg)), ServerRole.IMU,
                   "imu-server", args)
 

@@ -5,13 +5,11 @@
 2. The control loop ``read -> write -> step`` through the whole emulated platform
    (lockstep, separate processes, CAN frames, ptys) vs the same loop on the in-process
    virtual robot: period p50/p99 and jitter p99 (|period - median|), optionally with the
-   other core busy (``--busy-core``), for each CAN transport (``inprocess``: CAN server
-   inside the emulation process on python-can virtual buses; ``hub``: CAN server process
-   on the loopback CAN hub), with cycles/s and the hub run's period over the in-process
-   transport's.
+   other core busy (``--busy-core``); the platform is the hardware path on a stand-in
+   robot (``open_platform``: the stand-in's loopback CAN hub and ptys, the CAN and serial
+   server processes), with cycles/s and its period over the in-process robot's.
 
     .venv/bin/python benchmarks/bench_shm.py [--cycles 250] [--busy-core]
-        [--can-transport inprocess,hub]
 """
 
 from __future__ import annotations
@@ -71,26 +69,22 @@ def _stats(periods: np.ndarray) -> dict:
             "jitter_p99_ms": float(np.percentile(np.abs(periods - med), 99)) * 1e3}
 
 
-def bench_loop(cycles: int, transports: tuple[str, ...] = ("inprocess", "hub")) -> dict:
+def bench_loop(cycles: int) -> dict:
     ref = _stats(_loop(VirtualRobot(SimConfig(seed=0)), cycles))
     out: dict = {"in_process": ref}
-    for transport in transports:
-        io, handle = open_platform(True, PlatformConfig(seed=0, can_transport=transport))
-        try:
-            t0 = time.perf_counter()
-            periods = _loop(io, cycles)
-            wall = time.perf_counter() - t0
-        finally:
-            io.close()
-            handle.close()
-        plat = _stats(periods)
-        plat["cycles_per_s"] = cycles / wall
-        plat["over_in_process_p50"] = plat["period_p50_ms"] / ref["period_p50_ms"]
-        plat["real_time_250hz"] = plat["period_p99_ms"] <= 4.0
-        out[f"platform_{transport}"] = plat
-    if {"inprocess", "hub"} <= set(transports):
-        out["hub_over_inprocess_p50"] = (out["platform_hub"]["period_p50_ms"]
-                                         / out["platform_inprocess"]["period_p50_ms"])
+    io, handle = open_platform(True, PlatformConfig(seed=0))
+    try:
+        t0 = time.perf_counter()
+        periods = _loop(io, cycles)
+        wall = time.perf_counter() - t0
+    finally:
+        io.close()
+        handle.close()
+    plat = _stats(periods)
+    plat["cycles_per_s"] = cycles / wall
+    plat["over_in_process_p50"] = plat["period_p50_ms"] / ref["period_p50_ms"]
+    plat["real_time_250hz"] = plat["period_p99_ms"] <= 4.0
+    out["platform"] = plat
     return out
 
 
@@ -98,15 +92,12 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cycles", type=int, default=250)
     p.add_argument("--busy-core", action="store_true")
-    p.add_argument("--can-transport", default="inprocess,hub",
-                   help="comma-separated CAN transports to run (inprocess, hub)")
     args = p.parse_args()
     busy = None
     if args.busy_core:
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        transports = tuple(args.can_transport.split(","))
-        out = {"seqlock": bench_seqlock(), "loop": bench_loop(args.cycles, transports),
+        out = {"seqlock": bench_seqlock(), "loop": bench_loop(args.cycles),
                "busy_core": args.busy_core, "cpus": os.cpu_count()}
     finally:
         if busy is not None:

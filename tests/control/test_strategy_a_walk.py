@@ -35,8 +35,9 @@ def test_strategy_a_walks_the_static_gaits_first_step_and_lands():
     ``liftoff_swing_integral = "keep"`` (before KA7) it fell at 10.94 s, after the first
     touchdown (8.0 s) and the next lift-off (10.0 s), with 1.69 deg RMS / 35.6 deg max
     (measured 2026-12-16 on the tilted geometry; on the upright one of issue 11 it falls at
-    10.54 s, 2.35 / 41.3 deg, measured 2026-12-21: the test still fails without KA7).  With KA7 the first step, its landing and the next lift-off must
-    hold up to the second touchdown (13.0 s)."""
+    10.54 s, 2.35 / 41.3 deg, measured 2026-12-21: the test still fails without KA7).
+    With KA7 the first step, its landing and the next lift-off must hold up to the second
+    touchdown (13.0 s)."""
     from aaubot.walk.runner import WalkOptions, run_walk
 
     r = run_walk(WalkOptions(gait="static-fast", steps=2, strategy="A", seconds=13.5,

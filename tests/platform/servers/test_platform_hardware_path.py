@@ -21,10 +21,21 @@ from aaubot.robot.joints import ACTUATED
 
 pytestmark = pytest.mark.slow
 START_TIMEOUT_S = 90.0
-# a standing pose that is not zero (the static-fast gait's first pose, deg, seed order)
-POSE_DEG = [0, 5.32445585, 14.0543219, -35.9535072, -5.0801545, 4.42836086, 1.59641556,
-            1.59641556, -4.42836086, -5.0801545, 35.9535072, -14.0543219, 5.32445585, 0, 0, 0,
-            22, -13.5, -13.5]
+
+
+def _first_pose_deg(gait: str) -> list[float]:
+    """The first pose of ``gait``'s walk (deg, seed order): where ``aaubot walk --gait``
+    starts, so the attached walk begins where the stand-in robot powers up."""
+    from aaubot.walk.config import build_tree
+    from aaubot.walk.runner import plan_reference
+
+    ref, _ = plan_reference(build_tree({}), gait, 1)
+    return [float(v) for v in np.degrees(ref.q_rad[0])]
+
+
+# a standing pose that is not zero (the static-fast gait's first pose: since issue 11 the
+# pelvis upright, knees 41.6 deg, waist pitch 9.6 deg)
+POSE_DEG = _first_pose_deg("static-fast")
 POSE = ",".join(f"{v:.9g}" for v in POSE_DEG)
 
 

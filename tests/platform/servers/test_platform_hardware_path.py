@@ -233,8 +233,8 @@ def test_a_walk_attached_to_the_platform_matches_the_emulate_walk(tmp_path):
                        "0", "--sim-spec", str(spec))
     try:
         up = _up(stand_in.devices, "--lockstep", "--commissioning", str(comm))
-        name = _first_line(up)["name"]
-        attached = subprocess.run(_cli(*walk, "--attach", name), capture_output=True,
+        first = _first_line(up)
+        attached = subprocess.run(_cli(*walk, "--attach", first["name"]), capture_output=True,
                                   text=True, timeout=400, env={**os.environ})
         _stop(up)
     finally:
@@ -245,11 +245,21 @@ def test_a_walk_attached_to_the_platform_matches_the_emulate_walk(tmp_path):
     assert emulated.returncode == 0, emulated.stderr
     a, e = json.loads(attached.stdout), json.loads(emulated.stdout)
     assert a["steps_completed"] == e["steps_completed"] and a["fell"] == e["fell"] is False
-    # the runs differ by the homing (mean of >= 8 readings of 1-step noise: 0.035 deg RMS
-    # per joint) and the FTS frames' timing (the stand-in does not hold its SYNC for the
-    # serial servers): tracking within 0.02 deg RMS, 0.1 deg max of each other
+    # The runs differ by the homing: `--emulate` takes its encoders as homed exactly, the
+    # attached platform homed from the potentiometers (no hidden offsets here, 1-step
+    # noise: the mean of >= 8 readings, ~0.04 deg RMS per joint).  The walk starts where the
+    # stand-in stands, so a joint's homing error is a tracking error at the first tick
+    # (the encoder reads truth + error, the plan starts at truth).  Hence the maximum may
+    # differ by up to the largest homing error, plus 0.05 deg for the rest (the RMS over
+    # the 0.4 s differs by < 0.02 deg).
+    homing_error_deg = max(
+        abs(math.degrees(first["homing"]["joint_rad"][j.index]
+                         - stand_in.truth["joint_rad"][j.index])) for j in ACTUATED)
     assert abs(a["joint_tracking_rms_deg"] - e["joint_tracking_rms_deg"]) < 0.02
-    assert abs(a["joint_tracking_max_deg"] - e["joint_tracking_max_deg"]) < 0.1
+    # measured: attached max = the homing error to 1e-4 deg (0.057-0.066), emulated 0.026
+    assert abs(a["joint_tracking_max_deg"] - e["joint_tracking_max_deg"]) < \
+        homing_error_deg + 0.05, (homing_error_deg, a["joint_tracking_max_deg"],
+                                  e["joint_tracking_max_deg"])
 
 
 def test_a_walk_on_a_platform_whose_potentiometer_drifts_ends_with_the_watch_reason(tmp_path):

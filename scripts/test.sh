@@ -17,10 +17,13 @@ ruff check src tests benchmarks
 # by the second phase and by every server process the platform tests start (an
 # environment with PYTHONDONTWRITEBYTECODE set re-rewrote them: ~5 s per collection here).
 unset PYTHONDONTWRITEBYTECODE
-# With no arguments, each phase collects only its own files: the second phase exactly
+# Unless an argument names what to run (anything not starting with "-", e.g. a path or a
+# -k expression), each phase collects only its own files: the second phase exactly
 # tests/realtime_files.txt, the first everything else.
 phase1=() phase2=()
-if [ $# -eq 0 ]; then
+selects=0
+for a in "$@"; do case "$a" in -*) ;; *) selects=1 ;; esac; done
+if [ "$selects" = 0 ]; then
     while read -r f; do
         case "$f" in ''|'#'*) continue ;; esac
         phase1+=("--ignore=tests/$f")

@@ -21,8 +21,9 @@ the CPU-time rates do not.  The wall-clock figures are in ``details``.
 * ``closed_loop_fraction``: ``aaubot walk``'s loop (strategy B, the static-fast gait, the
   virtual robot, the truth recording; no plots, MCAP or video), simulated 1 ms steps per
   wall second of the loop, over raw.
-* ``video_slowdown_fraction``: the same walk with the MP4 written (to a temporary
-  directory): ``cpu_with_video / cpu_without - 1``, each the CPU time of the whole walk
+* ``video_slowdown_fraction``: a walk of ``video_walk_seconds`` (default 13 s, 130
+  frames) without and with the MP4 written (to a temporary directory):
+  ``cpu_with_video / cpu_without - 1``, each the CPU time of the whole walk
   (plots and MCAP off), the renderer process's included (its start-up too): the
   slowdown if both had to share one core; on a free second core the renderer runs beside
   the loop.  The wall-clock ratio is in ``details.wall_clock``.
@@ -171,28 +172,55 @@ def cli_help_s(repeats: int = 3) -> float:
     return best
 
 
-def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
-              strategy_a_seconds: float = 2.0) -> dict:
-    """Every key of the bench (module docstring), with the settings it ran with."""
+def _median(values: list[float]) -> float:
+    import statistics
+
+    return float(statistics.median(values))
+
+
+def run_bench(seconds: float = 1.0, walk_seconds: float = 13.0,
+              strategy_a_seconds: float = 2.0, repeats: int = 3,
+              video_walk_seconds: float = 13.0) -> dict:
+    """Every key of the bench (module docstring), with the settings it ran with.
+
+    The physics rates are measured in ``repeats`` rounds (raw, virtual robot, replay, raw
+    again); each round's fractions are against the mean of its two raw rates, and the
+    reported fraction is the median over the rounds: this machine's CPU speed swings by up
+    to 1.5x within a minute (a virtual machine), and a ratio of neighbours cancels that."""
     import platform
 
-    raw, raw_wall = raw_steps_per_s(seconds)
-    vr, vr_wall = virtual_robot_steps_per_s(seconds)
-    replay = replay_steps_per_s(seconds)
-    raw2, raw2_wall = raw_steps_per_s(seconds)  # raw before and after, mean
-    raw_mean, raw_wall_mean = 0.5 * (raw + raw2), 0.5 * (raw_wall + raw2_wall)
+    rounds = []
+    for _ in range(max(1, int(repeats))):
+        raw, raw_wall = raw_steps_per_s(seconds)
+        vr, vr_wall = virtual_robot_steps_per_s(seconds)
+        replay = replay_steps_per_s(seconds)
+        raw2, raw2_wall = raw_steps_per_s(seconds)  # raw before and after, mean
+        rounds.append((raw, raw2, raw_wall, raw2_wall, vr, vr_wall, replay))
+    raw_mean = _median([0.5 * (r[0] + r[1]) for r in rounds])
+    raw_wall_mean = _median([0.5 * (r[2] + r[3]) for r in rounds])
+    vr_fraction = _median([r[4] / (0.5 * (r[0] + r[1])) for r in rounds])
+    vr_wall_fraction = _median([r[5] / (0.5 * (r[2] + r[3])) for r in rounds])
+    vr = _median([r[4] for r in rounds])
+    replay = None if rounds[0][6] is None else (_median([r[6][0] for r in rounds]),)
+    vr_of_replay = None if replay is None else _median([r[4] / r[6][0] for r in rounds])
+    raw, raw2 = rounds[-1][0], rounds[-1][1]
+    raw_wall, raw2_wall = rounds[-1][2], rounds[-1][3]
     walk_wall_s(0.2, video=False)  # imports and caches once, before either walk is timed
-    loop_wall, whole_no_video, s = walk_wall_s(walk_seconds, video=False)
+    loop_wall, whole_loop_walk, s = walk_wall_s(walk_seconds, video=False)
     steps = round(float(s["duration_s"]) / 1e-3)
     loop_cpu = float(s["details"]["loop_cpu_s"])
-    _, whole_video, sv = walk_wall_s(walk_seconds, video=True)
+    if video_walk_seconds == walk_seconds:  # the same walk: one run serves both
+        whole_no_video_v, sn = whole_loop_walk, s
+    else:
+        _, whole_no_video_v, sn = walk_wall_s(video_walk_seconds, video=False)
+    _, whole_video, sv = walk_wall_s(video_walk_seconds, video=True)
     _, _, sa = walk_wall_s(strategy_a_seconds, video=False, gait="dynamic", strategy="A")
     mp4 = sv.get("artefacts", {})
-    cpu_nv, cpu_v = s["details"]["whole_cpu_s"], sv["details"]["whole_cpu_s"]
+    cpu_nv, cpu_v = sn["details"]["whole_cpu_s"], sv["details"]["whole_cpu_s"]
     cpu_render = sv["details"]["children_cpu_s"]
     return {
         "raw_steps_per_s": raw_mean,
-        "virtual_robot_fraction": vr / raw_mean,
+        "virtual_robot_fraction": vr_fraction,
         "closed_loop_fraction": steps / loop_cpu / raw_mean,
         "video_slowdown_fraction": (cpu_v + cpu_render) / cpu_nv - 1.0,
         "strategy_a_tick_p99_ms": sa["details"]["control_tick_ms"]["p99"],
@@ -200,19 +228,24 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
         "details": {
             "rates": "steps per CPU second of this process (module docstring)",
             "raw_steps_per_s_before_after": [raw, raw2],
+            "rounds": [{"raw_steps_per_s_before_after": [r[0], r[1]],
+                        "virtual_robot_steps_per_s": r[4],
+                        "replay_steps_per_s": None if r[6] is None else r[6][0]}
+                       for r in rounds],
             "virtual_robot_steps_per_s": vr,
             "replay_steps_per_s": None if replay is None else replay[0],
-            "virtual_robot_fraction_of_replay": None if replay is None else vr / replay[0],
+            "virtual_robot_fraction_of_replay": vr_of_replay,
             "closed_loop_steps_per_s": steps / loop_cpu,
             "wall_clock": {
                 "raw_steps_per_s_before_after": [raw_wall, raw2_wall],
-                "virtual_robot_fraction": vr_wall / raw_wall_mean,
+                "virtual_robot_fraction": vr_wall_fraction,
                 "closed_loop_fraction": steps / loop_wall / raw_wall_mean,
-                "video_slowdown_fraction": whole_video / whole_no_video - 1.0},
+                "video_slowdown_fraction": whole_video / whole_no_video_v - 1.0},
             "walk": {"gait": "static-fast", "strategy": "B", "simulated_s":
                      float(s["duration_s"]), "loop_wall_s": loop_wall, "loop_cpu_s": loop_cpu,
-                     "whole_wall_s_without_video": whole_no_video,
+                     "whole_wall_s_without_video": whole_no_video_v,
                      "whole_wall_s_with_video": whole_video,
+                     "video_walk_simulated_s": float(sv["duration_s"]),
                      "whole_cpu_s_without_video": cpu_nv, "whole_cpu_s_with_video": cpu_v,
                      "renderer_cpu_s": cpu_render,
                      "video_slowdown_fraction_walk_process_only": cpu_v / cpu_nv - 1.0,
@@ -222,7 +255,7 @@ def run_bench(seconds: float = 1.0, walk_seconds: float = 3.0,
                            "control_tick_ms": sa["details"]["control_tick_ms"],
                            "control_period_ms": sa["details"]["control_period_ms"],
                            "tick_timing": "wall clock (perf_counter) per tick"},
-            "seconds": seconds, "walk_seconds": walk_seconds,
+            "seconds": seconds, "walk_seconds": walk_seconds, "repeats": len(rounds),
             "load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
             "machine": platform.machine(), "python": platform.python_version(),
         },

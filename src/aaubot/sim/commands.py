@@ -145,7 +145,8 @@ def _render(args: argparse.Namespace) -> int:
 def _bench_sim(args: argparse.Namespace) -> int:
     from aaubot.sim.bench import run_bench
 
-    doc = run_bench(seconds=args.seconds, walk_seconds=args.walk_seconds)
+    doc = run_bench(seconds=args.seconds, walk_seconds=args.walk_seconds,
+                    repeats=args.repeats, video_walk_seconds=args.video_walk_seconds)
     if args.json:
         print_json(doc)
     else:
@@ -168,8 +169,18 @@ def _register_bench(bench: argparse._SubParsersAction) -> None:
                     "strategy A tick, CLI start-up (issue 12 keys)")
     b.add_argument("--seconds", type=_positive_float, default=1.0,
                    help="simulated time of the raw and virtual-robot runs, s (default 1)")
-    b.add_argument("--walk-seconds", type=_positive_float, default=3.0,
-                   help="simulated time of the closed-loop and video walks, s (default 3)")
+    b.add_argument("--walk-seconds", type=_positive_float, default=13.0,
+                   help="simulated time of the closed-loop walk, s (default 13: the start "
+                        "and the first step of static-fast, so that the start-up does not "
+                        "dominate)")
+    b.add_argument("--video-walk-seconds", type=_positive_float, default=13.0,
+                   help="simulated time of the two walks (without and with the MP4) that "
+                        "video_slowdown_fraction compares, s (default 13: 130 frames at the "
+                        "walk's 10 frames/s, so the renderer's start-up of ~2 s CPU does not "
+                        "dominate; equal to --walk-seconds: the closed-loop walk is reused)")
+    b.add_argument("--repeats", type=int, choices=range(1, 21), default=3, metavar="N",
+                   help="rounds of the raw / virtual-robot / replay rates; each fraction is "
+                        "the median over the rounds (default 3, 1..20)")
     b.add_argument("--json", action="store_true", help="print JSON (rates per wall second, "
                                                        "fractions of raw, times in s / ms)")
     b.set_defaults(func=_bench_sim)

@@ -49,7 +49,7 @@ from aaubot.platform.serial.lorenz import (
     encode_sosm_frame,
     parse_sosm_start_parameters,
 )
-from aaubot.platform.serial.pty import PseudoTerminal
+from aaubot.platform.serial.pty import PseudoTerminal, unread_bytes
 from aaubot.platform.serial.sources import BridgeSource, constant_bridge_source, mv_per_v_to_counts
 
 __all__ = ["LorenzAmplifierEmulator", "EmulatorStats", "CONFIG_BLOCK_BYTES",
@@ -143,12 +143,8 @@ class LorenzAmplifierEmulator:
         return self._k
 
     def unread_bytes(self) -> int:
-        """Bytes emitted that the driver has not read yet (still queued here or in the
-        pty); 0 when unplugged."""
-        pty = self._pty
-        if pty is None or pty.closed:
-            return 0
-        return len(self._tx) + pty.unread()
+        """Bytes emitted that the driver has not read yet (:func:`pty.unread_bytes`)."""
+        return unread_bytes(self._pty, self._tx)
 
     def emit_until(self, t_s: float) -> int:
         """Lockstep: write every frame with sample time <= ``t_s`` (model time) that is not

@@ -93,3 +93,11 @@ class PseudoTerminal:
                 os.close(fd)
             except OSError:
                 pass
+
+
+def unread_bytes(pty: PseudoTerminal | None, queued: bytes | bytearray) -> int:
+    """Bytes an emulator emitted that its driver has not read yet: still ``queued`` in the
+    emulator or in the pty's input queue; 0 when unplugged (no pty, or closed)."""
+    if pty is None or pty.closed:
+        return 0
+    return len(queued) + pty.unread()

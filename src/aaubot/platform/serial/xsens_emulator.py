@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 
 from aaubot.errors import ProtocolError
-from aaubot.platform.serial.pty import PseudoTerminal
+from aaubot.platform.serial.pty import PseudoTerminal, unread_bytes
 from aaubot.platform.serial.sources import ImuSource, synthetic_imu_source
 from aaubot.platform.serial.xsens import (
     EVERY_PACKET,
@@ -96,12 +96,8 @@ class XsensEmulator:
         return self._n
 
     def unread_bytes(self) -> int:
-        """Bytes emitted that the driver has not read yet (still queued here or in the
-        pty); 0 when unplugged."""
-        pty = self._pty
-        if pty is None or pty.closed:
-            return 0
-        return len(self._tx) + pty.unread()
+        """Bytes emitted that the driver has not read yet (:func:`pty.unread_bytes`)."""
+        return unread_bytes(self._pty, self._tx)
 
     def emit_until(self, t_s: float) -> int:
         """Lockstep: write every packet with sample time <= ``t_s`` (model time) not out

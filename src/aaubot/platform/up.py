@@ -90,6 +90,11 @@ def register_core(groups: dict[str, argparse._SubParsersAction]) -> None:
                         "cable S seconds after start")
     p.add_argument("--seed", type=seed_int, default=0,
                    help="with --emulate: the stand-in's noise seed")
+    p.add_argument("--can-transport", default="hub", choices=["hub", "inprocess"],
+                   help="kept for scripts: the stand-in robot of --emulate always hosts its "
+                        "five buses as the loopback CAN hub (127.0.0.1 TCP, bit-timed) and "
+                        "the CAN server reaches them as on the robot; 'inprocess' (the CAN "
+                        "server inside the emulation, before issue 16) is refused")
     p.add_argument("--live", type=port_number, nargs="?", const=8765, default=None,
                    metavar="PORT",
                    help="serve the platform's channels (encoders, currents, FTS, IMU, /tf of "
@@ -359,6 +364,9 @@ def _cmd_up(args) -> int:
     if devices is None and not args.emulate:
         raise ConfigError("no devices given: --can N=<interface>:<channel> x5, --fts PORT "
                           "x6, --imu PORT (or --devices-file F), or --emulate")
+    if args.can_transport != "hub":
+        raise ConfigError("--can-transport inprocess is gone (issue 16): --emulate runs the "
+                          "stand-in robot on the loopback CAN hub, the hardware path")
     if devices is not None and args.unplug:
         raise ConfigError("--unplug needs --emulate (the stand-in robot pulls the cable)")
     commissioning = None

@@ -55,6 +55,39 @@ def _cycle(drv: EposDriver, seconds: float) -> None:
         time.sleep(drv.config.period_s / 2)
 
 
+def test_a_restarted_master_is_not_faulted_by_its_predecessors_heartbeat_trip(bus1):
+    """A platform restarted on powered amplifiers within their consumer time: the new
+    master is already on the bus when the amplifiers, still watching the old master,
+    trip (EMCY 0x8130).  That trip is no fault of the new master (it has not commissioned
+    their consumers yet): it is recorded, its configuration resets the amplifiers, and
+    they enable.  (Seen in the hardware-path test: the second `platform up` on one stand-in
+    went to its safe state on the first master's trip.)"""
+    drv_bus, emus = bus1
+    cfg = DriverConfig(plan=PdoPlan.preset("all"), heartbeat_producer_ms=10,
+                       heartbeat_consumer_ms=300)
+    old = EposDriver({1: drv_bus}, cfg)
+    old.configure()
+    old.start()
+    _cycle(old, 0.3)
+    assert all(e.enabled for e in emus)
+    new_bus = can.Bus(interface="virtual", channel=drv_bus.channel_id)  # the same bus
+    try:
+        new = EposDriver({1: new_bus}, cfg)  # on the bus, not yet producing: the old is silent
+        deadline = time.monotonic() + 3.0  # the trip itself is 0.3 s
+        while len(new.preexisting_emcy) < len(emus) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert sorted(n for n, _ in new.preexisting_emcy) == [m.node_id for m in BUS1]
+        assert all(c == int(EmcyCode.CAN_LIFE_GUARD) for _, c in new.preexisting_emcy)
+        assert not new.safe
+        new.configure()
+        new.start()
+        assert not new.safe
+        assert all(e.state == DriveState.OPERATION_ENABLED for e in emus)
+        new.close()
+    finally:
+        new_bus.shutdown()
+
+
 def test_driver_commissions_the_heartbeat_consumer(bus1):
     drv_bus, emus = bus1
     drv = EposDriver({1: drv_bus}, DriverConfig(plan=PdoPlan.preset("all")))

@@ -252,6 +252,10 @@ class EposDriver:
         self.current_ma = np.zeros(N_MOTORS, dtype=np.int64)
         self.pot_mv = np.zeros(N_MOTORS, dtype=np.int64)
         self.amplifier_fault = np.zeros(N_MOTORS, dtype=bool)
+        # nodes whose heartbeat consumer this driver has commissioned (0x1016); a life-guard
+        # EMCY from any other node is about an earlier master (see _emcy_callback)
+        self._commissioned: set[int] = set()
+        self.preexisting_emcy: list[tuple[int, int]] = []  # (node ID, code), not faults
         self._received: dict[int, float] = {}  # COB-ID -> timestamp this cycle
         self._silent_cycles = np.zeros(N_MOTORS, dtype=np.int64)
         self._active = np.zeros(N_MOTORS, dtype=bool)
@@ -329,6 +333,18 @@ class EposDriver:
             if code == 0:
                 return  # "error reset / no error"
             motor = next(m for m in self.motors if m.node_id == node_id)
+            if code == EmcyCode.CAN_LIFE_GUARD and node_id not in self._commissioned:
+                # The node's heartbeat consumer still watched an earlier master (a platform
+                # restarted on powered amplifiers within the consumer time): its trip is no
+                # fault of this master, whose configuration resets it (_configure_node:
+                # fault reset after commissioning the consumer; a fault that stays makes
+                # the enable fail, naming the node).
+                self.preexisting_emcy.append((node_id, code))
+                log.warning("EPOS driver: EMCY %s (%#06x) from node %#04x (%s) on bus %d "
+                            "before this master commissioned its heartbeat consumer: an "
+                            "earlier master's; the configuration's fault reset clears it",
+                            EmcyCode.describe(code), code, node_id, motor.name, bus)
+                return
             self.amplifier_fault[motor.index] = True
             reason = FaultReason.FOLLOWING_ERROR if code == EmcyCode.FOLLOWING_ERROR \
                 else FaultReason.EMCY
@@ -424,6 +440,11 @@ class EposDriver:
         # stays 0: the firmware allows only one of the two)
         hb = cfg.heartbeat_consumer_ms
         sdo[Obj.CONSUMER_HEARTBEAT][1].raw = (cfg.master_node_id << 16 | hb) if hb else 0
+        self._commissioned.add(m.node_id)
+        if any(n == m.node_id for n, _ in self.preexisting_emcy):
+            # an earlier master's consumer tripped during this configuration: reset again
+            sdo[Obj.CONTROLWORD].raw = Controlword.FAULT_RESET
+            sdo[Obj.CONTROLWORD].raw = Controlword.DISABLE_VOLTAGE
         if self.plan.position_mode is AmplifierMode.PROFILE_POSITION:
             sdo[Obj.PROFILE_VELOCITY].raw = cfg.profile_velocity_rpm
             sdo[Obj.PROFILE_ACCELERATION].raw = cfg.profile_acceleration_rpm_s

@@ -33,7 +33,7 @@ def pytest_collection_modifyitems(config, items):
     realtime = {(_HERE / f).resolve() for f in REALTIME_FILES}
     missing = sorted(str(f) for f in realtime if not f.exists())
     if missing:  # keep the list true to the tree: a renamed file must not silently drop out
-        raise pytest.UsageError(f"tests/conftest.py REALTIME_FILES names missing files: "
+        raise pytest.UsageError(f"tests/realtime_files.txt names missing files: "
                                 f"{', '.join(missing)}")
     for item in items:
         if Path(item.fspath).resolve() in realtime:

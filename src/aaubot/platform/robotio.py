@@ -32,7 +32,7 @@ from aaubot.platform.shm.layout import (
     ServerRole,
     ServerState,
 )
-from aaubot.platform.shm.ring import CommandRingWriter
+from aaubot.platform.shm.ring import CommandRingWriter, poll_interval_s
 from aaubot.robot.joints import N_JOINTS
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import (
@@ -177,10 +177,7 @@ class ShmRobotIO(RobotIO):
                 raise DeviceError(f"no driver cycle after {cycle} within {timeout_s:g} s (CAN "
                                   f"server {ServerState(int(can['state'])).name.lower()}: "
                                   f"{bytes(can['message']).decode(errors='replace')})")
-            # 20 us while a real-time cycle is due; a longer wait (a lockstep stand-in)
-            # looks 10 times per elapsed time, at most every ms: the spinning took 11 ms
-            # CPU per 79-ms lockstep cycle from the processes that do the work
-            time.sleep(min(1e-3, max(20e-6, 0.1 * (time.monotonic() - t0))))
+            time.sleep(poll_interval_s(20e-6, time.monotonic() - t0))
 
     def fault_message(self) -> str:
         can = self.segment.read("servers", ServerRole.CAN)

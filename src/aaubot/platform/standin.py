@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -145,13 +144,9 @@ class StandIn:
 
     def close(self, timeout_s: float = 30.0) -> dict | None:
         """Stop the stand-in (SIGTERM) and return its exit report (None if it wrote none)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5.0)
+        from aaubot.platform.servers.supervisor import stop_process
+
+        stop_process(self.proc, timeout_s)
         self._reader.join(2.0)
         for f in (self.proc.stdin, self.proc.stdout):
             try:

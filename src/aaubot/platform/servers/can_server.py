@@ -69,7 +69,7 @@ from aaubot.platform.shm.layout import (
     ServerState,
     device_slot,
 )
-from aaubot.platform.shm.ring import CommandRingReader, RingCommand
+from aaubot.platform.shm.ring import CommandRingReader, RingCommand, poll_interval_s
 from aaubot.robot.wiring import MOTORS_BY_INDEX, N_MOTORS
 from aaubot.robotio.interface import AmplifierMode
 
@@ -378,7 +378,7 @@ class CanServer:
                         f"{self.config.lockstep_command_timeout_s:g} s"))
                 return newest
             time.sleep(RING_POLL_S if not self.lockstep else
-                       min(1e-3, max(RING_POLL_S, 0.1 * (time.monotonic() - t0))))
+                       poll_interval_s(RING_POLL_S, time.monotonic() - t0))
 
     def _apply(self, cmd: RingCommand) -> None:
         c = cmd.command

@@ -80,6 +80,21 @@ class _Child:
         return " | ".join(lines[-n:])
 
 
+def stop_process(proc: subprocess.Popen, timeout_s: float) -> None:
+    """SIGTERM, then SIGKILL after ``timeout_s``; one that does not die even then is left
+    to its exit code (None in the report)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            pass
+
+
 def _die_with_parent() -> None:
     """Child side (Linux): SIGTERM when the supervisor dies, so no server outlives it."""
     import ctypes
@@ -284,16 +299,7 @@ class Platform:
         order = sorted(self.children, key=lambda c: c.role is not ServerRole.CAN)
         # the CAN server first (amplifiers off), then the serial servers and the mirror
         for child in order:
-            if child.proc.poll() is None:
-                child.proc.send_signal(signal.SIGTERM)
-            try:
-                child.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                child.proc.kill()
-                try:
-                    child.proc.wait(5.0)
-                except subprocess.TimeoutExpired:  # reported by its exit code (None)
-                    pass
+            stop_process(child.proc, timeout_s)
         report["homing"] = homing_report(self.segment)
         # only the amplifiers know whether their power stages are still on (a stand-in
         # robot reports it: platform.standin); the platform cannot see them

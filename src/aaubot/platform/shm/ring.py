@@ -22,7 +22,15 @@ from aaubot.platform.shm.layout import COMMAND_DTYPE, RING_SLOTS, Segment
 from aaubot.robotio.interface import CommandSet
 
 __all__ = ["CommandRingWriter", "CommandRingReader", "RingCommand", "encode_command",
-           "decode_command"]
+           "decode_command", "poll_interval_s"]
+
+
+def poll_interval_s(fastest_s: float, waited_s: float) -> float:
+    """How long a poll of the segment sleeps: ``fastest_s`` while a real-time answer is
+    due, then a tenth of the time waited so far, at most 1 ms -- a lockstep stand-in keeps
+    a reader waiting for tens of ms, and polling it at the fastest rate took the CPU that
+    the processes doing the work need (11 ms per 79-ms lockstep cycle, docs/platform.md)."""
+    return min(1e-3, max(fastest_s, 0.1 * waited_s))
 
 
 @dataclass(frozen=True)

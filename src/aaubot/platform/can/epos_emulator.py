@@ -189,8 +189,10 @@ class SimpleMotorBackend:
 
     def __init__(self, joint: Joint, initial_angle_rad: float = 0.0,
                  load_inertia_kg_m2: float = 0.05):
-        from aaubot.sim import epos_regulator as _R
+        from aaubot.sim import epos_regulator as _R  # numba: only where a backend runs
         from aaubot.sim.epos_regulator import EposRegulator
+
+        self._R = _R  # (its constants and kernel in the per-step methods below)
 
         spec = default_description().joint(joint)
         if spec.motor is None or spec.gear_ratio is None:
@@ -218,8 +220,7 @@ class SimpleMotorBackend:
 
     def _load_demand(self, demand: AmplifierDemand) -> None:
         """The demand as the regulator's mode, set-point, gains and limit."""
-        from aaubot.sim import epos_regulator as _R  # numba: only where a backend runs
-
+        _R = self._R
         x = self.regulator.x
         if not demand.enabled:
             mode = AmplifierMode.DISABLED
@@ -255,16 +256,14 @@ class SimpleMotorBackend:
         return self._settled
 
     def step(self, demand: AmplifierDemand) -> MotorSample:
-        from aaubot.sim import epos_regulator as _R
-        from aaubot.sim.epos_regulator import _cycle
-
+        _R = self._R
         if demand is self._last_demand and self._settled:
             return self._last_sample  # at rest under an unchanged demand: nothing moves
         if demand is not self._last_demand:
             self._load_demand(demand)
         e_prev = self.regulator.x[_R.PREV_E, 0]
-        i_a = _cycle(self.regulator.x, 0, EPOS_SAMPLE_PERIOD_S, self.theta_m_rad,
-                     self.omega_m_rad_s)
+        i_a = _R._cycle(self.regulator.x, 0, EPOS_SAMPLE_PERIOD_S, self.theta_m_rad,
+                        self.omega_m_rad_s)
         self.current_a = i_a
         dt = EPOS_SAMPLE_PERIOD_S / self.SUBSTEPS
         tau_m = self.k_t * self.current_a

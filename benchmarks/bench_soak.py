@@ -56,10 +56,35 @@ def _rss_kib(pid: int) -> int:
     return 0
 
 
-def _sample(proc: subprocess.Popen, every_s: float, samples: list, stop: threading.Event):
+def _role(pid: int) -> str:
+    """A process's part in the tree: its ``-m`` module and first argument after it (e.g.
+    ``aaubot.platform.servers.serial_servers fts``), else its program name."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+    except OSError:
+        return "?"
+    if "-m" in argv:
+        i = argv.index("-m")
+        rest = [a for a in argv[i + 2:i + 3] if a and not a.startswith("-")]
+        return " ".join([argv[i + 1].removeprefix("aaubot."), *rest])
+    return Path(argv[0]).name if argv and argv[0] else "?"
+
+
+def _sample(proc: subprocess.Popen, every_s: float, samples: list, stop: threading.Event,
+            per_role: dict | None = None):
+    """``samples``: (t, RSS of the whole tree in KiB); ``per_role``: role -> [(t, KiB)]."""
     t0 = time.monotonic()
     while not stop.wait(every_s) and proc.poll() is None:
-        samples.append((time.monotonic() - t0, sum(_rss_kib(p) for p in _tree(proc.pid))))
+        t = time.monotonic() - t0
+        rss = {p: _rss_kib(p) for p in _tree(proc.pid)}
+        samples.append((t, sum(rss.values())))
+        if per_role is not None:
+            by_role: dict[str, int] = {}
+            for p, kib in rss.items():
+                role = _role(p)
+                by_role[role] = by_role.get(role, 0) + kib
+            for role, kib in by_role.items():
+                per_role.setdefault(role, []).append((t, kib))
 
 
 def _growth(samples: list[tuple[float, int]], warmup: float) -> dict:
@@ -81,8 +106,10 @@ def soak_platform(seconds: float, every_s: float, warmup: float) -> dict:
                              "--emulate", "--json", "--seconds", str(seconds)],
                             stdout=subprocess.PIPE, text=True)
     samples: list = []
+    per_role: dict = {}
     stop = threading.Event()
-    sampler = threading.Thread(target=_sample, args=(proc, every_s, samples, stop), daemon=True)
+    sampler = threading.Thread(target=_sample, args=(proc, every_s, samples, stop, per_role),
+                               daemon=True)
     sampler.start()
     statuses = []
     doc: dict = {}
@@ -111,6 +138,8 @@ def soak_platform(seconds: float, every_s: float, warmup: float) -> dict:
                                 "growth_s": None if lag_growth is None
                                 else round(lag_growth, 4)},
             "rss": _growth(samples, warmup),
+            "rss_per_process": {role: _growth(s, warmup) for role, s in sorted(per_role.items())
+                                if len(s) >= 0.5 * len(samples)},
             "amplifiers_enabled_at_exit": final.get("amplifiers_enabled_at_exit")}
 
 

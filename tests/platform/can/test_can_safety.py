@@ -281,3 +281,37 @@ def test_hub_refuses_a_client_without_the_platform_token():
         rx.shutdown()
     finally:
         hub.close()
+
+
+def test_driver_memory_does_not_grow_with_cycles():
+    """Issue 13's soak: the CAN server's resident memory grew 38 % in 4 minutes.  Before,
+    the driver kept a record of every cycle (``EposDriver.records``, never read: about
+    250 B a cycle, 200 MB in a day at 250 Hz).  Simulated time, bus 2, 250 Hz: after 700
+    cycles of warm-up, 400 more may not leave more than 20 B a cycle allocated (tracemalloc
+    counts every Python allocation; the old list alone took 250; what is left settles: a
+    few KiB of first-time allocations over the first thousand cycles)."""
+    import gc
+    import tracemalloc
+
+    from aaubot.platform.can.timing import frame_bits
+
+    def allocated_b() -> int:
+        frame_bits.cache_clear()  # a bounded cache (65,536 frames): not growth
+        gc.collect()  # the frames' reference cycles, freed at the next collection anyway
+        return tracemalloc.get_traced_memory()[0]
+
+    plan = PdoPlan.preset("seed", AmplifierMode.POSITION)
+    plat = EmulatedCanPlatform(plan, 250.0, realtime=False, buses=(2,))
+    try:
+        plat.bring_up()
+        tracemalloc.start()  # from the start: objects that are only ever replaced by new
+        try:  # ones (stored readings and the like) then count as no growth
+            run_throughput_test(plat, 700)  # warm-up
+            before = allocated_b()
+            run_throughput_test(plat, 400)
+            growth_b = allocated_b() - before
+        finally:
+            tracemalloc.stop()
+    finally:
+        plat.close()
+    assert growth_b < 20 * 400, growth_b

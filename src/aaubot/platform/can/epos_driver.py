@@ -239,7 +239,6 @@ class EposDriver:
         self._heartbeat_lock = threading.Lock()
         self._startup_helper: tuple[threading.Thread, threading.Event] | None = None
         self.unknown_cob_ids: dict[int, int] = {}
-        self.records: list[CycleRecord] = []
         self.cycle_index = 0
         self._lock = threading.RLock()
         self._complete = threading.Event()
@@ -754,7 +753,6 @@ class EposDriver:
                 if cob not in self._received:
                     fresh[index] = False
             record = CycleRecord(self.cycle_index, self._cycle_t, fresh)
-            self.records.append(record)
             self.cycle_index += 1
             self._silent_cycles[self._active & ~fresh] += 1
             self._silent_cycles[fresh] = 0

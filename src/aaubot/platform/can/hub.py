@@ -39,11 +39,12 @@ import struct
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 import can
 
-from aaubot.platform.can.simbus import SimCanEndpoint, SimulatedCanSystem
+from aaubot.platform.can.simbus import RECENT_SAMPLES, SimCanEndpoint, SimulatedCanSystem
 
 log = logging.getLogger(__name__)
 
@@ -331,7 +332,7 @@ class HubCanBus(can.BusABC):
         self._sub_of = sub_of  # several controllers behind one client (emulated nodes)
         self.bus_off = False
         self.connected = True
-        self.latency_samples_s: list[float] = []
+        self.latency_samples_s: deque[float] = deque(maxlen=RECENT_SAMPLES)  # the last ones
         self._sent = 0  # frames handed to the hub, and their transmissions confirmed
         self._transmitted = 0
         self._replacing = False  # mailbox updates may never be transmitted: no count
@@ -360,8 +361,7 @@ class HubCanBus(can.BusABC):
                     self._call(self._tx_listeners, msg)
                     if not self._receive_own:
                         continue
-                if len(self.latency_samples_s) < 200_000:
-                    self.latency_samples_s.append(time.monotonic() - t)
+                self.latency_samples_s.append(time.monotonic() - t)
                 self._call(self._listeners, msg)
                 if self._queue_messages:
                     self._rx.put(msg)

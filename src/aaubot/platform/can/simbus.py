@@ -28,12 +28,17 @@ import itertools
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
 
 from aaubot.platform.can.timing import BITRATE_BPS, IFS_BITS, frame_bits
+
+RECENT_SAMPLES = 65_536
+"""Timing statistics (emulation lag, hub delivery latency) keep the last this many
+samples: bounded memory however long the platform runs (issue 13's soak)."""
 
 
 class CanScheduler:
@@ -51,7 +56,8 @@ class CanScheduler:
             else start_time_s
         self._tid: int | None = None  # the event loop thread's ident while it runs
         self._waiting = 0  # threads blocked in wait_processed / wait_idle
-        self.lag_samples_s: list[float] = []  # real time: wall clock - event time per event
+        # real time: wall clock - event time per event, the last RECENT_SAMPLES of them
+        self.lag_samples_s: deque[float] = deque(maxlen=RECENT_SAMPLES)
         self.errors: list[BaseException] = []
 
     # ---- time --------------------------------------------------------------------------
@@ -185,8 +191,6 @@ class CanScheduler:
                     self._cond.wait(t_next - wall)
                     continue
                 lag.append(wall - t_next)
-                if len(lag) > 200_000:
-                    del lag[:100_000]
                 self._run_one()
                 if self._waiting:
                     self._cond.notify_all()

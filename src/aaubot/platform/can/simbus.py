@@ -36,7 +36,7 @@ import can
 
 from aaubot.platform.can.timing import BITRATE_BPS, IFS_BITS, frame_bits
 
-RECENT_SAMPLES = 65_536
+RECENT_SAMPLES = 16_384
 """Timing statistics (emulation lag, hub delivery latency) keep the last this many
 samples: bounded memory however long the platform runs (issue 13's soak)."""
 

@@ -137,3 +137,35 @@ def test_video_size_must_be_w_x_h_pixels():
     for bad in ("1280", "axb", "8x8", "5000x100"):
         with pytest.raises(ConfigError):
             parse_video_size(bad)
+
+
+def test_video_recorder_does_not_run_the_callers_script_again(tmp_path):
+    """A user's script without a ``__main__`` guard: before, the renderer was a
+    ``multiprocessing`` spawn child, which imports the caller's ``__main__`` again, so the
+    script's top level (here: one line appended to a file; in the bench: a whole walk) ran
+    twice.  Now it runs once, and the video is written."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "user_script.py"
+    marker = tmp_path / "runs.txt"
+    script.write_text(f"""
+from pathlib import Path
+from aaubot.sim.model import variant_xml
+from aaubot.sim.robot import VirtualRobot
+from aaubot.viz.render import VideoRecorder
+
+with open({str(marker)!r}, "a") as f:
+    f.write("run\\n")
+robot = VirtualRobot()
+xml = variant_xml(robot.config.variant, robot.desc)
+rec = VideoRecorder(xml, Path({str(tmp_path)!r}) / "v.mp4", 64, 48, 10.0, robot.index.foot_geoms)
+gt = robot.ground_truth()
+rec.add(0.0, "DSP", robot.data.qpos, 300.0, 300.0, gt.zmp_m, gt.com_m)
+print(rec.close())
+""")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "(1, None)"
+    assert marker.read_text().splitlines() == ["run"]

@@ -230,24 +230,47 @@ class VideoRecorder:
 
     The camera tracks the pelvis; each frame carries the time and the phase; the overlay
     (support polygon of the loaded feet, ZMP, CoM) is drawn from the recorded state.
-    ``model_xml`` is the simulated model's MJCF (compiled again in the renderer)."""
+    ``model_xml`` is the simulated model's MJCF (compiled again in the renderer).
+
+    The renderer is ``python -m aaubot.viz.render`` fed with pickles on its stdin (a
+    thread here writes them, so a renderer that lags never blocks the run).  Not
+    ``multiprocessing``: its spawned child imports the caller's ``__main__`` again, so a
+    user's script without a ``__main__`` guard ran its whole walk a second time inside
+    the renderer before the first frame (measured: 50 s instead of 8)."""
 
     def __init__(self, model_xml: str, path: Path, width: int, height: int, fps: float,
                  foot_geoms: dict):
-        import multiprocessing as mp
+        import queue
+        import subprocess
+        import sys
+        import threading
 
         if not (16 <= width <= 4096 and 16 <= height <= 4096):
             raise ConfigError(f"image size {width}x{height} px out of 16..4096")
         self.path = Path(path)
-        ctx = mp.get_context("spawn")  # no fork after MuJoCo / EGL set-up
-        self._queue = ctx.Queue()
-        self._result = ctx.Queue()
-        self._proc = ctx.Process(target=_render_worker, name="aaubot-video", daemon=True,
-                                 args=(model_xml, str(self.path), int(width), int(height),
-                                       float(fps), {k: tuple(v) for k, v in foot_geoms.items()},
-                                       self._queue, self._result))
-        self._proc.start()
+        self._proc = subprocess.Popen([sys.executable, "-m", "aaubot.viz.render"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queue.put((model_xml, str(self.path), int(width), int(height), float(fps),
+                         {k: tuple(v) for k, v in foot_geoms.items()}))
+        self._feeder = threading.Thread(target=self._feed, name="aaubot-video-feed",
+                                        daemon=True)
+        self._feeder.start()
         self.queued = 0
+
+    def _feed(self) -> None:
+        import pickle
+
+        stdin = self._proc.stdin
+        try:
+            while True:
+                item = self._queue.get()
+                pickle.dump(item, stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                if item is None:
+                    break
+            stdin.close()
+        except (OSError, ValueError):
+            pass  # the renderer is gone: close() says why
 
     def add(self, time_s: float, phase: str, qpos: np.ndarray, fz_right_n: float,
             fz_left_n: float, zmp_m: np.ndarray | None, com_m: np.ndarray) -> None:
@@ -258,22 +281,41 @@ class VideoRecorder:
         self.queued += 1
 
     def close(self, timeout_s: float = 600.0) -> tuple[int, str | None]:
-        import queue
+        import pickle
+        import threading
 
         self._queue.put(None)
+        timer = threading.Timer(timeout_s, self._proc.kill)
+        timer.start()
         try:
-            frames, error = self._result.get(timeout=timeout_s)
-        except queue.Empty:
-            frames, error = 0, f"the renderer gave no answer within {timeout_s:g} s"
-        self._proc.join(5.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
+            frames, error = pickle.load(self._proc.stdout)
+        except (EOFError, OSError, pickle.UnpicklingError, ValueError, TypeError):
+            frames, error = 0, (f"the renderer gave no answer within {timeout_s:g} s"
+                                if not timer.is_alive() else
+                                f"the renderer exited ({self._proc.poll()}) without an answer")
+        finally:
+            timer.cancel()
+        self._feeder.join(5.0)
+        try:
+            self._proc.wait(5.0)
+        except Exception:  # noqa: BLE001 - a renderer that hangs on exit is ended
+            self._proc.kill()
+        self._proc.stdout.close()
         return frames, error
 
 
-def _render_worker(model_xml: str, path: str, width: int, height: int, fps: float,
-                   foot_geoms: dict, q_in, q_out) -> None:
-    """The renderer process of :class:`VideoRecorder`."""
+def _render_worker(stdin, stdout) -> None:
+    """The renderer process of :class:`VideoRecorder`: a header pickle (model XML, path,
+    size, fps, foot geoms), then one pickle per frame, None at the end (or end of file:
+    the run is gone); answers one pickle ``(frames, error)``.
+
+    Mesa's llvmpipe rasterises in as many threads as the machine has cores; beside the
+    control loop (one core of two here) they only contend: a 640x480 frame costs about 30
+    ms of CPU in 2 threads and 20 ms in the calling thread (``LP_NUM_THREADS=0``), in the
+    same wall time.  Set before the GL context exists; an explicit setting is kept."""
+    import pickle
+
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     frames = 0
     error = None
     renderer = writer = None
@@ -281,13 +323,17 @@ def _render_worker(model_xml: str, path: str, width: int, height: int, fps: floa
         import imageio.v2 as imageio
         import mujoco
 
+        model_xml, path, width, height, fps, foot_geoms = pickle.load(stdin)
         model = mujoco.MjModel.from_xml_string(model_xml)
         data = mujoco.MjData(model)
         renderer = OffscreenRenderer(model, width, height)
         writer = imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
                                     macro_block_size=8, ffmpeg_params=_FAST_X264)
         while True:
-            item = q_in.get()
+            try:
+                item = pickle.load(stdin)
+            except EOFError:
+                break  # the run ended without saying so: write what came
             if item is None:
                 break
             t, phase, qpos, fz_r, fz_l, zmp, com = item
@@ -303,12 +349,11 @@ def _render_worker(model_xml: str, path: str, width: int, height: int, fps: floa
             frames += 1
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which walks on
         error = f"rendering failed after {frames} frames: {type(exc).__name__}: {exc}"
-        while True:  # drain, so that the parent's queue never blocks
-            try:
-                if q_in.get(timeout=1.0) is None:
-                    break
-            except Exception:  # noqa: BLE001
-                break
+        try:  # drain, so that the parent's feeder never blocks on a full pipe
+            while pickle.load(stdin) is not None:
+                pass
+        except Exception:  # noqa: BLE001
+            pass
     finally:
         if writer is not None:
             try:
@@ -317,7 +362,22 @@ def _render_worker(model_xml: str, path: str, width: int, height: int, fps: floa
                 error = error or f"closing the MP4 failed: {exc}"
         if renderer is not None:
             renderer.close()
-        q_out.put((frames, error))
+        try:
+            pickle.dump((frames, error), stdout)
+            stdout.flush()
+        except OSError:
+            pass  # the run is gone
+
+
+def _render_main() -> None:
+    """``python -m aaubot.viz.render``: the renderer process.  Its answer goes to the
+    original stdout; anything a library prints to stdout goes to stderr instead."""
+    import sys
+
+    answer = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    _render_worker(sys.stdin.buffer, answer)
+    answer.close()
 
 
 # --- scenarios ------------------------------------------------------------------------------
@@ -461,3 +521,7 @@ def render_scenario(output: Path, trajectory_csv: Path | None = None,
 __all__ = ["JointTrajectory", "OffscreenRenderer", "Overlay", "VideoRecorder", "frame_text",
            "loaded_feet_hull_xy", "overlay_of", "parse_video_size", "read_trajectory_csv",
            "render_scenario", "simulate_frames", "support_polygon_xy"]
+
+
+if __name__ == "__main__":
+    _render_main()

@@ -56,6 +56,13 @@ def _rss_kib(pid: int) -> int:
     return 0
 
 
+def _cpu_ticks() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs from ``/proc/stat``: steal is the time the
+    hypervisor gave this VM's CPUs to someone else (a soak on a starved VM runs slower)."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
 def _role(pid: int) -> str:
     """A process's part in the tree: its ``-m`` module and first argument after it (e.g.
     ``aaubot.platform.servers.serial_servers fts``), else its program name."""
@@ -202,9 +209,12 @@ def main() -> int:
     ap.add_argument("--every", type=float, default=2.0, help="RSS sample period, s")
     ap.add_argument("--warmup", type=float, default=0.2, help="warm-up fraction of the run")
     args = ap.parse_args()
+    steal0, total0 = _cpu_ticks()
     doc = soak_platform(args.seconds, args.every, args.warmup) if args.run == "platform" \
         else soak_walk(args.steps, args.every, args.warmup)
+    steal1, total1 = _cpu_ticks()
     doc["host"] = f"{os.uname().nodename}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}"
+    doc["cpu_steal_fraction"] = round((steal1 - steal0) / max(1, total1 - total0), 3)
     print(json.dumps(doc, indent=2))
     return 0
 

@@ -266,6 +266,7 @@ class VideoRecorder:
             while True:
                 item = self._queue.get()
                 pickle.dump(item, stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                stdin.flush()  # now, not when 8 KiB have gathered: the renderer starts early
                 if item is None:
                     break
             stdin.close()

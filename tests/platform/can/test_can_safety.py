@@ -55,6 +55,21 @@ def _cycle(drv: EposDriver, seconds: float) -> None:
         time.sleep(drv.config.period_s / 2)
 
 
+def _fast_heartbeat_config() -> DriverConfig:
+    """Heartbeat every 10 ms, consumers that trip after 300 ms: the safety tests' timing."""
+    return DriverConfig(plan=PdoPlan.preset("all"), heartbeat_producer_ms=10,
+                        heartbeat_consumer_ms=300)
+
+
+def _running_master(bus, cfg: DriverConfig, seconds: float) -> EposDriver:
+    """A driver configured, started and cycled for ``seconds`` on ``bus``."""
+    drv = EposDriver({1: bus}, cfg)
+    drv.configure()
+    drv.start()
+    _cycle(drv, seconds)
+    return drv
+
+
 def test_a_restarted_master_is_not_faulted_by_its_predecessors_heartbeat_trip(bus1):
     """A platform restarted on powered amplifiers within their consumer time: the new
     master is already on the bus when the amplifiers, still watching the old master,
@@ -63,12 +78,8 @@ def test_a_restarted_master_is_not_faulted_by_its_predecessors_heartbeat_trip(bu
     they enable.  (Seen in the hardware-path test: the second `platform up` on one stand-in
     went to its safe state on the first master's trip.)"""
     drv_bus, emus = bus1
-    cfg = DriverConfig(plan=PdoPlan.preset("all"), heartbeat_producer_ms=10,
-                       heartbeat_consumer_ms=300)
-    old = EposDriver({1: drv_bus}, cfg)
-    old.configure()
-    old.start()
-    _cycle(old, 0.3)
+    cfg = _fast_heartbeat_config()
+    _running_master(drv_bus, cfg, 0.3)
     assert all(e.enabled for e in emus)
     new_bus = can.Bus(interface="virtual", channel=drv_bus.channel_id)  # the same bus
     try:
@@ -105,12 +116,8 @@ def test_silent_master_leaves_every_amplifier_disabled(bus1):
     """While the master cycles, its heartbeat keeps the amplifiers enabled; when it falls
     silent (killed, wedged) each one disables itself (FAULT, EMCY 0x8130) on its own."""
     drv_bus, emus = bus1
-    cfg = DriverConfig(plan=PdoPlan.preset("all"), heartbeat_producer_ms=10,
-                       heartbeat_consumer_ms=300)
-    drv = EposDriver({1: drv_bus}, cfg)
-    drv.configure()
-    drv.start()
-    _cycle(drv, 0.9)  # three consumer times: an alive master never trips them
+    # three consumer times: an alive master never trips them
+    drv = _running_master(drv_bus, _fast_heartbeat_config(), 0.9)
     assert all(e.enabled for e in emus)
     assert all(e.stats.heartbeats >= 5 for e in emus)
     assert drv.heartbeats_sent >= 5
